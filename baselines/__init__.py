@@ -1,0 +1,6 @@
+"""Host predictors (plain ``nn.Module``s), installed as ``causaltraj.baselines``."""
+
+from causaltraj.baselines.constant_velocity import ConstantVelocity
+from causaltraj.baselines.gru import GRUPredictor
+
+__all__ = ["ConstantVelocity", "GRUPredictor"]

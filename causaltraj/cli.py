@@ -1,0 +1,85 @@
+"""The ``causaltraj`` console script.
+
+``causaltraj fit|validate|test|predict --config FILE`` is Lightning's own ``LightningCLI`` (subclass
+mode for model and data, so any task/predictor/datamodule is selected by ``class_path`` in YAML).
+Tool subcommands (``bench-data`` now; ``preprocess``, ``bench``, ``compare``, ``eval``, ``viz``,
+``export`` as they land) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
+adding one never touches the Lightning wiring: map a name to ``"module:function"``, where the
+function takes the remaining argv and returns an exit code.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+
+from lightning.pytorch import LightningModule, Trainer
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import LightningCLI, SaveConfigCallback
+from lightning.pytorch.utilities import rank_zero_info
+
+from causaltraj.data.datamodule import TrajectoryDataModule
+from causaltraj.tasks.trajectory import TrajectoryTask
+
+#: tool subcommands: name → "module:function(argv) -> int"
+TOOLS: dict[str, str] = {
+    "bench-data": "causaltraj.eval.data_throughput:main",
+}
+
+
+class SaveConfigBesideCheckpoints(SaveConfigCallback):
+    """Saves the resolved config to the log dir (Lightning's behaviour) and beside every
+    ``ModelCheckpoint``'s files, written to a temporary file and renamed so it is never half-written."""
+
+    def save_config(self, trainer: Trainer, pl_module: LightningModule, stage: str) -> None:
+        if not trainer.is_global_zero:
+            return
+        for cb in trainer.checkpoint_callbacks:
+            if isinstance(cb, ModelCheckpoint) and cb.dirpath:
+                os.makedirs(cb.dirpath, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=cb.dirpath, suffix=".yaml.tmp")
+                os.close(fd)
+                self.parser.save(self.config, tmp, skip_none=False, overwrite=True, multifile=False)
+                os.replace(tmp, os.path.join(cb.dirpath, self.config_filename))
+
+
+class CausalTrajCLI(LightningCLI):
+    """LightningCLI that, after ``fit``, re-validates the best checkpoint and prints its metrics table."""
+
+    def after_fit(self) -> None:
+        cb = self.trainer.checkpoint_callback
+        if self.trainer.fast_dev_run or not isinstance(cb, ModelCheckpoint) or not cb.best_model_path:
+            return
+        rank_zero_info(f"best checkpoint: {cb.best_model_path}")
+        self.trainer.validate(self.model, datamodule=self.datamodule, ckpt_path=cb.best_model_path)
+
+
+def _run_tool(name: str, argv: list[str]) -> int:
+    module, func = TOOLS[name].split(":")
+    return int(getattr(importlib.import_module(module), func)(argv) or 0)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args and args[0] in TOOLS:
+        return _run_tool(args[0], args[1:])
+    CausalTrajCLI(
+        TrajectoryTask,
+        TrajectoryDataModule,
+        subclass_mode_model=True,
+        subclass_mode_data=True,
+        save_config_callback=SaveConfigBesideCheckpoints,
+        save_config_kwargs={"overwrite": True},
+        args=args,
+        auto_configure_optimizers=False,
+        parser_kwargs={"description": "causaltraj: trajectory prediction with plug-in causal modules. "
+                                      f"Tool subcommands: {', '.join(sorted(TOOLS))}."},
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,351 @@
+"""The one data contract of causaltraj: :class:`TrajectorySample`, :class:`SceneBatch`, :class:`Prediction`.
+
+Every dataset yields :class:`TrajectorySample` objects (one target agent each, unpadded) and every
+predictor consumes the :class:`SceneBatch` that :func:`collate_samples` builds from them, padding the
+variable numbers of neighbours, map polylines and polyline points and recording validity masks.
+
+Conventions (DESIGN.md):
+
+* All coordinates are metres in the target agent's frame at its last observed step: the target is at
+  the origin, heading along +x. ``origin`` and ``heading`` keep the transform back to the dataset's
+  global frame (``global = R(heading) @ local + origin``).
+* Agent features (last axis ``F_a``) always start with ``x, y``; the canonical set produced by
+  :func:`agent_features_from_positions` is :data:`AGENT_FEATURES`.
+* Map point features (last axis ``F_m``) always start with ``x, y``; datasets document the rest
+  (the synthetic benchmark uses :data:`causaltraj.data.synthetic.MAP_FEATURES`).
+* A modality a dataset lacks (no map, no BEV raster, no future at inference) is ``None``, never a
+  zero tensor pretending to be data. A scene that has the modality but no elements (no neighbours,
+  no polylines) gets one padded slot whose mask is all ``False``, so shapes never have a zero axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from enum import IntEnum
+
+import torch
+from torch import Tensor
+
+#: Canonical agent features: position (m), velocity (m/s), acceleration (m/s²), in the target frame.
+AGENT_FEATURES: tuple[str, ...] = ("x", "y", "vx", "vy", "ax", "ay")
+
+
+class AgentType(IntEnum):
+    """Agent class ids shared by all datasets (``-1`` = unknown)."""
+
+    VEHICLE = 0
+    PEDESTRIAN = 1
+    CYCLIST = 2
+    OTHER = 3
+
+
+class LateralManeuver(IntEnum):
+    """Lateral maneuver classes (``-1`` = not labelled)."""
+
+    STRAIGHT = 0
+    LEFT = 1
+    RIGHT = 2
+
+
+class LongitudinalManeuver(IntEnum):
+    """Longitudinal maneuver classes (``-1`` = not labelled). Highway datasets use only the first two
+    as CS-LSTM does, or all three as BAT/HLTP do."""
+
+    KEEP = 0
+    BRAKE = 1
+    ACCELERATE = 2
+
+
+class BatchValidationError(ValueError):
+    """Raised when a sample or batch violates the data contract; the message names the sample and field."""
+
+
+def agent_features_from_positions(xy: Tensor, mask: Tensor, dt: float) -> Tensor:
+    """Derive :data:`AGENT_FEATURES` from positions.
+
+    Args:
+        xy: ``... × T × 2`` positions in metres.
+        mask: ``... × T`` bool, valid steps.
+        dt: step length in seconds.
+
+    Returns:
+        ``... × T × 6`` features (x, y, vx, vy, ax, ay). Velocities are backward differences
+        (the first valid step copies the next one); derivatives that touch an invalid step are 0.
+    """
+    if xy.shape[-2] < 2:
+        zeros = torch.zeros_like(xy)
+        return torch.cat([xy, zeros, zeros], dim=-1) * mask.unsqueeze(-1)
+    m = mask.unsqueeze(-1).to(xy.dtype)
+    vel = torch.zeros_like(xy)
+    both = m[..., 1:, :] * m[..., :-1, :]
+    vel[..., 1:, :] = (xy[..., 1:, :] - xy[..., :-1, :]) / dt * both
+    # the oldest step has no predecessor: reuse the following velocity rather than claim rest
+    vel[..., 0, :] = vel[..., 1, :]
+    acc = torch.zeros_like(xy)
+    acc[..., 1:, :] = (vel[..., 1:, :] - vel[..., :-1, :]) / dt * both
+    acc[..., 0, :] = acc[..., 1, :]
+    return torch.cat([xy, vel, acc], dim=-1) * m
+
+
+@dataclass
+class TrajectorySample:
+    """One target agent and its scene, unbatched. Shapes:
+
+    * ``target_history``: ``T_h × F_a``; ``target_history_mask``: ``T_h`` bool
+    * ``neighbour_history``: ``N_a × T_h × F_a``; ``neighbour_history_mask``: ``N_a × T_h``;
+      ``neighbour_type``: ``N_a`` long (:class:`AgentType`). ``N_a`` may be 0.
+    * ``map_polylines``: ``N_m × P × F_m`` or ``None`` (dataset has no map);
+      ``map_polylines_mask``: ``N_m × P``. ``N_m`` may be 0.
+    * ``bev``: ``C × H × W`` float or ``None``.
+    * ``future``: ``T_f × 2`` or ``None`` (inference); ``future_mask``: ``T_f`` bool.
+    * ``origin``: ``2`` global position of the target at its last observed step (m);
+      ``heading``: scalar, global heading (rad) of the target frame.
+    * ``agent_type``, ``lateral_maneuver``, ``longitudinal_maneuver``, ``domain``: ints, ``-1`` = unknown.
+    * ``sample_id``: a human-readable id (file and line, scene index) used in every error message.
+    """
+
+    target_history: Tensor
+    target_history_mask: Tensor
+    neighbour_history: Tensor
+    neighbour_history_mask: Tensor
+    neighbour_type: Tensor
+    origin: Tensor
+    heading: Tensor
+    sample_id: str
+    map_polylines: Tensor | None = None
+    map_polylines_mask: Tensor | None = None
+    bev: Tensor | None = None
+    future: Tensor | None = None
+    future_mask: Tensor | None = None
+    agent_type: int = int(AgentType.VEHICLE)
+    lateral_maneuver: int = -1
+    longitudinal_maneuver: int = -1
+    domain: int = 0
+
+    def validate(self, require_future: bool = False) -> None:
+        """Check shapes and finiteness; raise :class:`BatchValidationError` naming the sample and field."""
+        sid = self.sample_id
+
+        def fail(msg: str) -> None:
+            raise BatchValidationError(f"sample {sid!r}: {msg}")
+
+        th = self.target_history
+        if th.dim() != 2 or th.shape[-1] < 2:
+            fail(f"target_history must be T_h x F_a with F_a >= 2, got shape {tuple(th.shape)}")
+        t_h, f_a = th.shape
+        _expect(fail, "target_history_mask", self.target_history_mask, (t_h,))
+        nh = self.neighbour_history
+        if nh.dim() != 3 or nh.shape[1:] != (t_h, f_a):
+            fail(f"neighbour_history must be N_a x {t_h} x {f_a}, got shape {tuple(nh.shape)}")
+        _expect(fail, "neighbour_history_mask", self.neighbour_history_mask, nh.shape[:2])
+        _expect(fail, "neighbour_type", self.neighbour_type, nh.shape[:1])
+        if not bool(self.target_history_mask.any()):
+            fail("target_history_mask has no valid step: the target is never observed")
+        if self.map_polylines is not None:
+            mp = self.map_polylines
+            if mp.dim() != 3 or mp.shape[-1] < 2:
+                fail(f"map_polylines must be N_m x P x F_m with F_m >= 2, got shape {tuple(mp.shape)}")
+            if self.map_polylines_mask is None:
+                fail("map_polylines is given but map_polylines_mask is None")
+            _expect(fail, "map_polylines_mask", self.map_polylines_mask, mp.shape[:2])
+        if self.bev is not None and self.bev.dim() != 3:
+            fail(f"bev must be C x H x W, got shape {tuple(self.bev.shape)}")
+        if self.future is not None:
+            if self.future.dim() != 2 or self.future.shape[-1] != 2:
+                fail(f"future must be T_f x 2, got shape {tuple(self.future.shape)}")
+            if self.future_mask is None:
+                fail("future is given but future_mask is None")
+            _expect(fail, "future_mask", self.future_mask, self.future.shape[:1])
+            if require_future and not bool(self.future_mask.any()):
+                fail("future_mask has no valid step: an empty future cannot supervise training")
+        elif require_future:
+            fail("future is None but this split needs ground truth")
+        for name in ("target_history", "neighbour_history", "map_polylines", "bev", "future",
+                     "origin", "heading"):
+            value = getattr(self, name)
+            if value is not None and value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                bad = (~torch.isfinite(value)).nonzero()[0].tolist()
+                fail(f"{name} holds a non-finite value (NaN/inf) at index {bad}; readers must mask "
+                     "missing values instead of writing NaN")
+
+
+def _expect(fail, name: str, value: Tensor | None, shape: Sequence[int]) -> None:
+    if value is None:
+        fail(f"{name} is None")
+    if tuple(value.shape) != tuple(shape):
+        fail(f"{name} must have shape {tuple(shape)}, got {tuple(value.shape)}")
+
+
+@dataclass
+class SceneBatch:
+    """A padded batch of :class:`TrajectorySample`. Shapes (B batch, T_h history, T_f future steps):
+
+    * ``target_history`` ``B × T_h × F_a``, ``target_history_mask`` ``B × T_h`` bool
+    * ``neighbour_history`` ``B × N_a × T_h × F_a``, ``neighbour_history_mask`` ``B × N_a × T_h``,
+      ``neighbour_mask`` ``B × N_a`` (slot holds a real agent), ``neighbour_type`` ``B × N_a``
+    * ``map_polylines`` ``B × N_m × P × F_m`` or ``None``, ``map_polylines_mask`` ``B × N_m × P``,
+      ``map_mask`` ``B × N_m`` (slot holds a real polyline)
+    * ``bev`` ``B × C × H × W`` or ``None``
+    * ``future`` ``B × T_f × 2`` or ``None``, ``future_mask`` ``B × T_f``
+    * ``agent_type``, ``lateral_maneuver``, ``longitudinal_maneuver``, ``domain``: ``B`` long
+    * ``origin`` ``B × 2``, ``heading`` ``B``: the transform back to the global frame
+    * ``sample_ids``: B strings
+    """
+
+    target_history: Tensor
+    target_history_mask: Tensor
+    neighbour_history: Tensor
+    neighbour_history_mask: Tensor
+    neighbour_mask: Tensor
+    neighbour_type: Tensor
+    agent_type: Tensor
+    lateral_maneuver: Tensor
+    longitudinal_maneuver: Tensor
+    domain: Tensor
+    origin: Tensor
+    heading: Tensor
+    sample_ids: list[str] = field(default_factory=list)
+    map_polylines: Tensor | None = None
+    map_polylines_mask: Tensor | None = None
+    map_mask: Tensor | None = None
+    bev: Tensor | None = None
+    future: Tensor | None = None
+    future_mask: Tensor | None = None
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.target_history.shape[0])
+
+    def to(self, device: torch.device | str, non_blocking: bool = False) -> SceneBatch:
+        """Move every tensor to ``device`` (Lightning calls this through ``transfer_batch_to_device``)."""
+        moved = {
+            f.name: (v.to(device, non_blocking=non_blocking) if isinstance(v, Tensor) else v)
+            for f in fields(self)
+            for v in (getattr(self, f.name),)
+        }
+        return SceneBatch(**moved)
+
+    def replace(self, **changes) -> SceneBatch:
+        """A shallow copy with some fields replaced (used by transforms and counterfactuals)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_global(self, xy: Tensor) -> Tensor:
+        """Map target-frame points ``B × ... × 2`` to the dataset's global frame."""
+        cos, sin = torch.cos(self.heading), torch.sin(self.heading)
+        rot = torch.stack([torch.stack([cos, -sin], -1), torch.stack([sin, cos], -1)], -2)  # B×2×2
+        shape = xy.shape
+        flat = xy.reshape(shape[0], -1, 2)
+        out = flat @ rot.transpose(1, 2) + self.origin[:, None, :]
+        return out.reshape(shape)
+
+
+@dataclass
+class Prediction:
+    """K-mode output of a predictor.
+
+    * ``trajectories``: ``B × K × T_f × 2`` positions in the target frame (m)
+    * ``scales``: ``B × K × T_f × 2`` positive per-step scale parameters (m) for the NLL, or ``None``
+    * ``mode_logits``: ``B × K`` unnormalised log-probabilities of the modes
+    * ``lateral_logits``: ``B × 3`` and ``longitudinal_logits``: ``B × L`` maneuver logits, optional
+    """
+
+    trajectories: Tensor
+    mode_logits: Tensor
+    scales: Tensor | None = None
+    lateral_logits: Tensor | None = None
+    longitudinal_logits: Tensor | None = None
+
+    @property
+    def probs(self) -> Tensor:
+        """``B × K`` mode probabilities."""
+        return self.mode_logits.softmax(dim=-1)
+
+    @property
+    def num_modes(self) -> int:
+        return int(self.trajectories.shape[1])
+
+
+def _pad_stack(tensors: Sequence[Tensor], dims: int, fill: float | bool = 0) -> Tensor:
+    """Stack tensors whose first ``dims`` axes vary in length, padding each such axis to
+    max(1, longest) (never a zero-length axis)."""
+    sizes = [max(1, max(int(t.shape[d]) for t in tensors)) for d in range(dims)]
+    rest = tensors[0].shape[dims:]
+    out = tensors[0].new_full((len(tensors), *sizes, *rest), fill)
+    for i, t in enumerate(tensors):
+        out[(i, *[slice(0, int(n)) for n in t.shape[:dims]])] = t
+    return out
+
+
+def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = False) -> SceneBatch:
+    """Validate and pad a list of samples into a :class:`SceneBatch`.
+
+    Raises:
+        BatchValidationError: on an empty list, a sample that breaks the contract (NaN/inf, shapes,
+            empty future when ``require_future``), or samples that disagree on T_h, T_f or features.
+    """
+    if len(samples) == 0:
+        raise BatchValidationError("collate_samples got an empty list of samples")
+    for s in samples:
+        s.validate(require_future=require_future)
+    first = samples[0]
+    for s in samples[1:]:
+        if s.target_history.shape != first.target_history.shape:
+            raise BatchValidationError(
+                f"sample {s.sample_id!r}: target_history shape {tuple(s.target_history.shape)} differs "
+                f"from {tuple(first.target_history.shape)} of sample {first.sample_id!r}")
+        for name in ("map_polylines", "bev", "future"):
+            a, b = getattr(first, name), getattr(s, name)
+            if (a is None) != (b is None):
+                raise BatchValidationError(
+                    f"sample {s.sample_id!r}: {name} is {'absent' if b is None else 'present'} but "
+                    f"{'present' if b is None else 'absent'} in sample {first.sample_id!r}")
+            if a is not None and (a.shape[-1:] != b.shape[-1:] or (name != "map_polylines" and a.shape != b.shape)):
+                raise BatchValidationError(
+                    f"sample {s.sample_id!r}: {name} shape {tuple(b.shape)} is incompatible with "
+                    f"{tuple(a.shape)} of sample {first.sample_id!r}")
+
+    def stack(name: str) -> Tensor:
+        return torch.stack([getattr(s, name) for s in samples])
+
+    def longs(name: str) -> Tensor:
+        return torch.tensor([int(getattr(s, name)) for s in samples], dtype=torch.long)
+
+    nb_mask = _pad_stack([s.neighbour_history_mask.bool() for s in samples], 1, False)
+    batch = SceneBatch(
+        target_history=stack("target_history").float(),
+        target_history_mask=stack("target_history_mask").bool(),
+        neighbour_history=_pad_stack([s.neighbour_history.float() for s in samples], 1),
+        neighbour_history_mask=nb_mask,
+        neighbour_mask=nb_mask.any(-1),
+        neighbour_type=_pad_stack([s.neighbour_type.long() for s in samples], 1, -1),
+        agent_type=longs("agent_type"),
+        lateral_maneuver=longs("lateral_maneuver"),
+        longitudinal_maneuver=longs("longitudinal_maneuver"),
+        domain=longs("domain"),
+        origin=stack("origin").float(),
+        heading=stack("heading").float().reshape(len(samples)),
+        sample_ids=[s.sample_id for s in samples],
+    )
+    if first.map_polylines is not None:
+        pl_mask = _pad_stack([s.map_polylines_mask.bool() for s in samples], 2, False)
+        batch.map_polylines = _pad_stack([s.map_polylines.float() for s in samples], 2)
+        batch.map_polylines_mask = pl_mask
+        batch.map_mask = pl_mask.any(-1)
+    if first.bev is not None:
+        batch.bev = stack("bev").float()
+    if first.future is not None:
+        batch.future = stack("future").float()
+        batch.future_mask = stack("future_mask").bool()
+    return batch
+
+
+class SampleCollator:
+    """Picklable collate function for DataLoaders (worker processes need a top-level callable)."""
+
+    def __init__(self, require_future: bool = False) -> None:
+        self.require_future = require_future
+
+    def __call__(self, samples: Sequence[TrajectorySample]) -> SceneBatch:
+        return collate_samples(samples, require_future=self.require_future)

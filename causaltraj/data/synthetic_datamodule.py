@@ -1,0 +1,128 @@
+"""Dataset and datamodule of the synthetic confounded-traffic benchmark (:mod:`causaltraj.data.synthetic`)."""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+import torch
+from lightning.pytorch.utilities import rank_zero_info
+from torch.utils.data import Dataset
+
+from causaltraj.data.batch import TrajectorySample
+from causaltraj.data.datamodule import Split, TrajectoryDataModule
+from causaltraj.data.synthetic import MAP_FEATURES, SyntheticConfig, SyntheticScenes, generate_scenes
+
+
+class SyntheticTrajectoryDataset(Dataset):
+    """Turns rows of :class:`SyntheticScenes` into :class:`TrajectorySample` (views, no copies).
+
+    Args:
+        scenes: generated scenes.
+        name: split name used in sample ids (``synthetic/<name>/<index>``).
+        with_map: give map polylines; ``False`` switches the modality off (``None``).
+        with_future: give ground truth (``False`` mimics inference).
+    """
+
+    def __init__(self, scenes: SyntheticScenes, name: str, with_map: bool = True, with_future: bool = True) -> None:
+        self.scenes, self.name, self.with_map, self.with_future = scenes, name, with_map, with_future
+        t = torch.from_numpy
+        self._hist, self._fut = t(scenes.target_history), t(scenes.future)
+        self._nb, self._nb_valid, self._nb_type = t(scenes.neighbour_history), t(scenes.neighbour_valid), t(scenes.neighbour_type)
+        self._map, self._map_ok = t(scenes.map_polylines), t(scenes.map_points_mask)
+        self._bev = None if scenes.bev is None else t(scenes.bev)
+        self._origin, self._heading = t(scenes.origin), t(scenes.heading)
+
+    def __len__(self) -> int:
+        return len(self.scenes)
+
+    def __getitem__(self, i: int) -> TrajectorySample:
+        sc = self.scenes
+        valid = self._nb_valid[i]
+        nb = self._nb[i][valid]
+        t_h = self._hist.shape[1]
+        a, b = int(sc.map_offsets[i]), int(sc.map_offsets[i + 1])
+        return TrajectorySample(
+            target_history=self._hist[i],
+            target_history_mask=torch.ones(t_h, dtype=torch.bool),
+            neighbour_history=nb,
+            neighbour_history_mask=torch.ones(nb.shape[:2], dtype=torch.bool),
+            neighbour_type=self._nb_type[i][valid],
+            origin=self._origin[i],
+            heading=self._heading[i],
+            sample_id=f"synthetic/{self.name}/{i}",
+            map_polylines=self._map[a:b] if self.with_map else None,
+            map_polylines_mask=self._map_ok[a:b] if self.with_map else None,
+            bev=None if self._bev is None else self._bev[i].float() / 255.0,
+            future=self._fut[i] if self.with_future else None,
+            future_mask=torch.ones(self._fut.shape[1], dtype=torch.bool) if self.with_future else None,
+            lateral_maneuver=int(sc.lateral_maneuver[i]),
+            longitudinal_maneuver=int(sc.longitudinal_maneuver[i]),
+            domain=int(sc.domain[i]),
+        )
+
+
+class SyntheticDataModule(TrajectoryDataModule):
+    """The embedded benchmark. Train / val / iid test come from the ``source`` domain, the shifted test
+    from the ``shifted`` domain (same mechanisms, different S and T distributions); every split has
+    its own seed derived from ``seed``, so splits never share scenes.
+
+    Args:
+        num_train, num_val, num_test: scenes per split.
+        test_split: ``iid`` (source domain) or ``shifted`` for the test (and predict) stage.
+        seed: master seed.
+        history_steps, future_steps, dt: observation sampling (steps, steps, seconds).
+        with_map: provide map polylines (switch off to test map-free predictors).
+        with_bev: provide the 3-layer BEV raster.
+        bev_size, bev_resolution: raster cells per side and metres per cell.
+        batch_size, num_workers, pin_memory: loader settings.
+    """
+
+    map_features = MAP_FEATURES
+
+    def __init__(
+        self,
+        num_train: int = 8000,
+        num_val: int = 1000,
+        num_test: int = 2000,
+        test_split: Literal["iid", "shifted"] = "iid",
+        seed: int = 0,
+        history_steps: int = 6,
+        future_steps: int = 12,
+        dt: float = 0.5,
+        with_map: bool = True,
+        with_bev: bool = False,
+        bev_size: int = 32,
+        bev_resolution: float = 2.0,
+        batch_size: int = 64,
+        num_workers: int = 0,
+        pin_memory: bool = False,
+    ) -> None:
+        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory)
+        if test_split not in ("iid", "shifted"):
+            raise ValueError(f"test_split must be 'iid' or 'shifted', got {test_split!r}")
+        self.save_hyperparameters()
+        self.sizes = {"train": num_train, "val": num_val, "test": num_test, "predict": num_test}
+        self.test_split = test_split
+        self.seed = seed
+        self.with_map = with_map
+        self.config = SyntheticConfig(history_steps=history_steps, future_steps=future_steps, dt=dt,
+                                      with_bev=with_bev, bev_size=bev_size, bev_resolution=bev_resolution)
+        self.map_features = MAP_FEATURES if with_map else None
+
+    def split_seed(self, split: str) -> int:
+        code = {"train": 0, "val": 1, "iid": 2, "shifted": 3}[split]
+        return int(np.random.SeedSequence([self.seed, code]).generate_state(1)[0])
+
+    def build_dataset(self, split: Split) -> SyntheticTrajectoryDataset:
+        n = self.sizes[split]
+        if n <= 0:
+            raise ValueError(f"SyntheticDataModule: num_{'test' if split == 'predict' else split} must be "
+                             f"positive, got {n}")
+        key = split if split in ("train", "val") else self.test_split
+        domain = "shifted" if key == "shifted" else "source"
+        start = time.perf_counter()
+        scenes = generate_scenes(n, domain, seed=self.split_seed(key), config=self.config)
+        rank_zero_info(f"synthetic {key}: {n} scenes of domain {domain!r} in {time.perf_counter() - start:.1f} s")
+        return SyntheticTrajectoryDataset(scenes, key, with_map=self.with_map, with_future=split != "predict")

@@ -1,0 +1,1 @@
+"""Experiment runners: throughput, robustness, generalisation, efficiency, ablations."""

@@ -1,0 +1,7 @@
+"""Trajectory metrics: pure functions in :mod:`causaltraj.metrics.functional`, torchmetrics classes here."""
+
+from causaltraj.metrics.displacement import MaskedMeanMetric, MinADE, MinFDE, MissRate
+from causaltraj.metrics.rmse import RMSEPerHorizon
+from causaltraj.metrics.weighted_displacement import WSADE, WSFDE
+
+__all__ = ["MaskedMeanMetric", "MinADE", "MinFDE", "MissRate", "RMSEPerHorizon", "WSADE", "WSFDE"]

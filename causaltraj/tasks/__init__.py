@@ -1,0 +1,6 @@
+"""LightningModules: the base :class:`TrajectoryTask` and per-dataset tasks."""
+
+from causaltraj.tasks.losses import TrajectoryLoss
+from causaltraj.tasks.trajectory import NonFiniteLossError, TrajectoryTask
+
+__all__ = ["NonFiniteLossError", "TrajectoryLoss", "TrajectoryTask"]

@@ -1,0 +1,104 @@
+"""Training objective L = λ_0·L0 + λ_1·L_NLL + λ_man·L_man (paper "Learning Strategy").
+
+* **L0** is the dataset's displacement loss (winner-takes-all over modes): ``min_ade`` (nuScenes,
+  synthetic, ETH/UCY), ``wsade`` (ApolloScape: per-sample ADE weighted by the class weights
+  0.20/0.58/0.22), ``mse`` (highway RMSE protocol: mean squared error of the best mode).
+* **L_NLL** = Laplace negative log-likelihood of the best mode (per-step scales, floored at
+  ``scale_floor``) + cross-entropy of the mode logits towards the best mode. The Laplace term is
+  shifted by its lower bound 2·log(2·scale_floor) so that it is ≥ 0; a constant shift leaves the
+  gradients unchanged but keeps the learnable weighting well posed.
+* **L_man** = cross-entropy of lateral / longitudinal maneuver logits where labels exist (−1 = none).
+
+λ_0 and λ_1 are learnable as homoscedastic-uncertainty weights, term·exp(−s) + s with s clamped to
+[−3, 3] (Kendall et al., 2018), when ``learnable_weights`` is true; otherwise fixed at 1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from causaltraj.data.batch import Prediction, SceneBatch
+from causaltraj.metrics.functional import ade_per_mode
+from causaltraj.metrics.weighted_displacement import APOLLO_CLASSES
+
+L0Name = Literal["min_ade", "wsade", "mse"]
+
+
+def _masked_ce(logits: Tensor | None, labels: Tensor) -> Tensor | None:
+    if logits is None:
+        return None
+    ok = (labels >= 0) & (labels < logits.shape[-1])
+    if not bool(ok.any()):
+        return logits.sum() * 0.0  # keeps the graph, contributes nothing
+    return F.cross_entropy(logits[ok], labels[ok])
+
+
+class TrajectoryLoss(nn.Module):
+    """Args:
+        l0: displacement loss of the dataset (see module docstring).
+        nll: add the Laplace NLL of the best mode and the mode-classification term.
+        maneuver_weight: weight of the maneuver cross-entropy (0 disables it).
+        learnable_weights: learn λ_0, λ_1 (else both are 1).
+        scale_floor: minimum Laplace scale (m).
+    """
+
+    def __init__(self, l0: L0Name = "min_ade", nll: bool = True, maneuver_weight: float = 0.5,
+                 learnable_weights: bool = True, scale_floor: float = 0.05) -> None:
+        super().__init__()
+        if l0 not in ("min_ade", "wsade", "mse"):
+            raise ValueError(f"unknown L0 {l0!r}; expected 'min_ade', 'wsade' or 'mse'")
+        self.l0, self.nll, self.maneuver_weight, self.scale_floor = l0, nll, maneuver_weight, scale_floor
+        self.learnable_weights = learnable_weights
+        self.log_vars = nn.Parameter(torch.zeros(2), requires_grad=learnable_weights)
+        class_w = torch.zeros(4)
+        for cid, _, w in APOLLO_CLASSES:
+            class_w[cid] = w
+        self.register_buffer("class_weights", class_w, persistent=False)
+
+    def forward(self, pred: Prediction, batch: SceneBatch) -> dict[str, Tensor]:
+        """Returns ``loss`` (scalar to minimise) and its detached components for logging."""
+        if batch.future is None or batch.future_mask is None:
+            raise ValueError("TrajectoryLoss needs batch.future; this batch has no ground truth")
+        target, mask = batch.future, batch.future_mask
+        traj = pred.trajectories  # B × K × T × 2
+        ade = ade_per_mode(traj, target, mask)  # B × K
+        best = ade.detach().argmin(-1)
+        arange = torch.arange(traj.shape[0], device=traj.device)
+        if self.l0 == "min_ade":
+            l0 = ade[arange, best].mean()
+        elif self.l0 == "wsade":
+            w = self.class_weights[batch.agent_type.clamp(min=0, max=3)] * (batch.agent_type >= 0)
+            l0 = (ade[arange, best] * w).sum() / w.sum().clamp(min=1e-6)
+        else:
+            se = ((traj[arange, best] - target) ** 2).sum(-1) * mask
+            l0 = se.sum() / mask.sum().clamp(min=1)
+        terms = {"l0": l0}
+        if self.nll and pred.scales is not None:
+            scale = pred.scales[arange, best].clamp(min=self.scale_floor)  # B × T × 2
+            err = (traj[arange, best] - target).abs()
+            per_step = (torch.log(2 * scale) + err / scale).sum(-1) - 2 * math.log(2 * self.scale_floor)
+            nll = (per_step * mask).sum() / mask.sum().clamp(min=1)
+            if pred.num_modes > 1:
+                nll = nll + F.cross_entropy(pred.mode_logits, best)
+            terms["nll"] = nll
+        total = self._weighted(terms)
+        man = [c for c in (_masked_ce(pred.lateral_logits, batch.lateral_maneuver),
+                           _masked_ce(pred.longitudinal_logits, batch.longitudinal_maneuver)) if c is not None]
+        if man and self.maneuver_weight > 0:
+            terms["maneuver"] = sum(man)
+            total = total + self.maneuver_weight * terms["maneuver"]
+        out = {k: v.detach() for k, v in terms.items()}
+        out["loss"] = total
+        return out
+
+    def _weighted(self, terms: dict[str, Tensor]) -> Tensor:
+        s = self.log_vars.clamp(-3.0, 3.0)
+        total = terms["l0"] * torch.exp(-s[0]) + s[0] if self.learnable_weights else terms["l0"]
+        if "nll" in terms:
+            total = total + (terms["nll"] * torch.exp(-s[1]) + s[1] if self.learnable_weights else terms["nll"])
+        return total

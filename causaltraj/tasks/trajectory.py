@@ -1,0 +1,138 @@
+"""TrajectoryTask: the LightningModule that trains and evaluates any predictor on any datamodule.
+
+torchgeo-style hooks: :meth:`configure_losses` and :meth:`configure_metrics` are the places that
+per-dataset tasks override. Logged names are ``{stage}/{metric}``: ``train/loss``, ``val/minADE_5``,
+``test/MR_5`` …
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import lightning.pytorch as pl
+import torch
+from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
+from torch import Tensor, nn
+from torchmetrics import Metric, MetricCollection
+
+from causaltraj.data.batch import Prediction, SceneBatch
+from causaltraj.metrics import MinADE, MinFDE, MissRate
+from causaltraj.tasks.losses import TrajectoryLoss
+
+
+def _default_optimizer(params) -> torch.optim.Optimizer:
+    return torch.optim.AdamW(params, lr=1e-3, weight_decay=1e-4)
+
+
+class NonFiniteLossError(RuntimeError):
+    """Training produced a NaN/inf loss; raised instead of letting a NaN checkpoint be written."""
+
+
+class TrajectoryTask(pl.LightningModule):
+    """Args:
+        model: a predictor, ``forward(SceneBatch) -> Prediction``.
+        loss: the objective (default: minADE L0 + NLL + maneuver CE, learnable weights).
+        eval_modes: the k of minADE_k / minFDE_k / MR_k; values above the model's ``num_modes`` are
+            dropped rather than reported under a misleading name.
+        miss_threshold: miss-rate tolerance (m), 2 m as nuscenes-devkit.
+        optimizer: optimizer factory (``class_path`` + ``init_args`` in configs).
+        lr_scheduler: optional scheduler factory, stepped per epoch.
+    """
+
+    def __init__(
+        self,
+        model: nn.Module,
+        loss: TrajectoryLoss | None = None,
+        eval_modes: Sequence[int] = (1, 5, 10),
+        miss_threshold: float = 2.0,
+        optimizer: OptimizerCallable = _default_optimizer,
+        lr_scheduler: LRSchedulerCallable | None = None,
+    ) -> None:
+        super().__init__()
+        # under LightningCLI this stores the parsed config, so load_from_checkpoint can rebuild the model
+        self.save_hyperparameters(ignore=["model", "loss"])
+        self.model = model
+        self.eval_modes = list(eval_modes)
+        self.miss_threshold = miss_threshold
+        self.optimizer_factory = optimizer
+        self.scheduler_factory = lr_scheduler
+        self.loss_fn = loss if loss is not None else self.configure_losses()
+        metrics = self.configure_metrics()
+        self.val_metrics = metrics.clone(prefix="val/")
+        self.test_metrics = metrics.clone(prefix="test/")
+
+    # ---- hooks for per-dataset tasks
+    def configure_losses(self) -> TrajectoryLoss:
+        return TrajectoryLoss()
+
+    def configure_metrics(self) -> MetricCollection:
+        k_max = getattr(self.model, "num_modes", None)
+        ks = [k for k in self.eval_modes if k_max is None or k <= k_max] or [1]
+        metrics: dict[str, Metric] = {}
+        for k in ks:
+            metrics[f"minADE_{k}"] = MinADE(k=k)
+            metrics[f"minFDE_{k}"] = MinFDE(k=k)
+            metrics[f"MR_{k}"] = MissRate(k=k, threshold=self.miss_threshold)
+        return MetricCollection(metrics, compute_groups=False)
+
+    # ---- steps
+    def forward(self, batch: SceneBatch) -> Prediction:
+        return self.model(batch)
+
+    def _metric_inputs(self, pred: Prediction, batch: SceneBatch) -> dict[str, Tensor]:
+        return dict(traj=pred.trajectories, target=batch.future, mask=batch.future_mask, probs=pred.probs,
+                    agent_type=batch.agent_type)
+
+    def training_step(self, batch: SceneBatch, batch_idx: int) -> Tensor:
+        pred = self(batch)
+        terms = self.loss_fn(pred, batch)
+        loss = terms["loss"]
+        if not torch.isfinite(loss):
+            raise NonFiniteLossError(
+                f"non-finite training loss ({float(loss)}) at global step {self.global_step}, epoch "
+                f"{self.current_epoch}, batch {batch_idx}; components "
+                f"{ {k: float(v) for k, v in terms.items()} }. Lower the learning rate or enable "
+                "gradient clipping (trainer.gradient_clip_val).")
+        self.log_dict({f"train/{k}": v for k, v in terms.items() if k != "loss"}, batch_size=batch.batch_size,
+                      on_step=True, on_epoch=True)
+        self.log("train/loss", loss.detach(), batch_size=batch.batch_size, prog_bar=True, on_step=True, on_epoch=True)
+        return loss
+
+    def _eval_step(self, batch: SceneBatch, metrics: MetricCollection, stage: str) -> None:
+        pred = self(batch)
+        if batch.future is None:
+            raise ValueError(f"{stage} batch has no ground-truth future; use `predict` for unlabelled data")
+        metrics.update(**self._metric_inputs(pred, batch))
+        self.log(f"{stage}/loss", self.loss_fn(pred, batch)["loss"], batch_size=batch.batch_size)
+
+    def validation_step(self, batch: SceneBatch, batch_idx: int) -> None:
+        self._eval_step(batch, self.val_metrics, "val")
+
+    def test_step(self, batch: SceneBatch, batch_idx: int) -> None:
+        self._eval_step(batch, self.test_metrics, "test")
+
+    def _log_epoch(self, metrics: MetricCollection) -> None:
+        values = metrics.compute()
+        bad = [k for k, v in values.items() if not torch.isfinite(v).all()]
+        if bad:
+            raise RuntimeError(f"non-finite metric values {bad}: refusing to report them")
+        self.log_dict(values, prog_bar=False)
+        metrics.reset()
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_epoch(self.val_metrics)
+
+    def on_test_epoch_end(self) -> None:
+        self._log_epoch(self.test_metrics)
+
+    def predict_step(self, batch: SceneBatch, batch_idx: int) -> dict[str, object]:
+        pred = self(batch)
+        return {"sample_ids": batch.sample_ids, "trajectories": pred.trajectories, "probs": pred.probs,
+                "trajectories_global": batch.to_global(pred.trajectories)}
+
+    def configure_optimizers(self):
+        optimizer = self.optimizer_factory(self.parameters())
+        if self.scheduler_factory is None:
+            return optimizer
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer),
+                                                         "interval": "epoch"}}
