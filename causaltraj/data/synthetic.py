@@ -437,7 +437,9 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     nb_type[~nb_valid] = -1
 
     # ---- maneuver labels: lateral from the route's turn once it is entered; longitudinal from speeds
-    entered = s[:, 0] > routes_all["l1"][:, 0]  # s at the end of the simulation = end of the future
+    # s at the end of the simulation = end of the future; a turn counts once a quarter of its arc is driven
+    arc_len = routes_all["radius"][:, 0] * np.abs(routes_all["angle"][:, 0])
+    entered = s[:, 0] > routes_all["l1"][:, 0] + 0.25 * arc_len
     turn = routes_all["turn"][:, 0].astype(np.int64)
     lateral = np.where(entered, turn, int(LateralManeuver.STRAIGHT))
     ratio = veh_v[:, 0, cfg.history_steps:].mean(1) / np.maximum(veh_v[:, 0, hist].mean(1), 0.5)

@@ -20,6 +20,14 @@ from causaltraj.metrics import MinADE, MinFDE, MissRate
 from causaltraj.tasks.losses import TrajectoryLoss
 
 
+def _built_by_cli() -> bool:
+    try:  # private in Lightning 2.x; if it moves, fall back to the plain-Python behaviour
+        from lightning.pytorch.core.mixins.hparams_mixin import _given_hyperparameters
+    except ImportError:  # pragma: no cover
+        return False
+    return _given_hyperparameters.get() is not None
+
+
 def _default_optimizer(params) -> torch.optim.Optimizer:
     return torch.optim.AdamW(params, lr=1e-3, weight_decay=1e-4)
 
@@ -49,8 +57,10 @@ class TrajectoryTask(pl.LightningModule):
         lr_scheduler: LRSchedulerCallable | None = None,
     ) -> None:
         super().__init__()
-        # under LightningCLI this stores the parsed config, so load_from_checkpoint can rebuild the model
-        self.save_hyperparameters(ignore=["model", "loss"])
+        # Under LightningCLI the hparams are the parsed config (class paths, plain values), which lets
+        # `--ckpt_path` and load_from_checkpoint rebuild the whole model; built in Python, the nn.Module
+        # and callable arguments are not hparams (their weights are in the state dict anyway).
+        self.save_hyperparameters(ignore=[] if _built_by_cli() else ["model", "loss", "optimizer", "lr_scheduler"])
         self.model = model
         self.eval_modes = list(eval_modes)
         self.miss_threshold = miss_threshold

@@ -1,0 +1,134 @@
+import numpy as np
+import pytest
+import torch
+
+from causaltraj.data.batch import AgentType, LateralManeuver, LongitudinalManeuver, collate_samples
+from causaltraj.data.synthetic import MAP_FEATURES, SyntheticConfig, _trace, generate_scenes
+from causaltraj.data.synthetic_datamodule import SyntheticDataModule
+
+
+@pytest.fixture(scope="module")
+def source():
+    return generate_scenes(1500, "source", seed=7)
+
+
+@pytest.fixture(scope="module")
+def shifted():
+    return generate_scenes(1500, "shifted", seed=8)
+
+
+def test_deterministic_by_seed_and_seed_sensitive():
+    a = generate_scenes(64, "source", seed=3)
+    b = generate_scenes(64, "source", seed=3)
+    c = generate_scenes(64, "source", seed=4)
+    assert np.array_equal(a.future, b.future) and np.array_equal(a.map_polylines, b.map_polylines)
+    assert not np.allclose(a.future, c.future)
+
+
+def test_chunking_concatenates_consistently():
+    sc = generate_scenes(70, "source", seed=5, chunk_size=32)
+    assert len(sc) == 70 and sc.map_offsets[-1] == len(sc.map_polylines)
+    assert np.all(np.diff(sc.map_offsets) > 0)
+
+
+def test_target_frame_convention(source):
+    # target at the origin, heading along +x at the last observed step, future ahead of it
+    last = source.target_history[:, -1]
+    assert np.abs(last[:, :2]).max() < 1e-3
+    assert np.all(last[:, 2] >= -1e-3) and np.abs(last[:, 3]).max() < 1e-2
+    moving = np.linalg.norm(source.future[:, -1], axis=-1) > 5
+    assert np.all(source.future[moving, -1, 0] > 0)
+    for arr in (source.target_history, source.future, source.neighbour_history, source.map_polylines):
+        assert np.isfinite(arr).all()
+
+
+def test_trace_draws_arcs_of_the_requested_radius():
+    pts, theta, kappa = _trace(np.zeros((1, 2)), np.zeros(1), np.array([10.0]), np.array([30.0]),
+                               np.array([np.pi / 2]), 400, 0.25)
+    arc = pts[0, (np.arange(400) * 0.25 > 12) & (np.arange(400) * 0.25 < 55)]
+    centre = np.array([10.0, 30.0])
+    assert np.allclose(np.linalg.norm(arc - centre, axis=-1), 30.0, atol=0.05)
+    assert np.isclose(theta[0, -1], np.pi / 2) and np.isclose(kappa[0, 100], 1 / 30)
+
+
+def test_yielding_happens_iff_a_pedestrian_crosses(source, shifted):
+    for sc in (source, shifted):
+        t = sc.truth
+        assert not np.any(t["target_yielded"] & ~t["crossing_pedestrian"])
+        assert not np.any(t["crossing_pedestrian"] & ~t["crosswalk"])
+        # yielding costs distance: the target travels less in the future than when it does not
+        travel = np.linalg.norm(sc.future[:, -1], axis=-1)
+        assert travel[t["target_yielded"]].mean() < 0.8 * travel[~t["target_yielded"]].mean()
+
+
+def test_planted_spurious_correlation_and_domain_shift(source, shifted):
+    cw_s, cw_t = source.truth["crosswalk"], shifted.truth["crosswalk"]
+    ped_rate_source = source.truth["crossing_pedestrian"][cw_s].mean()
+    ped_rate_shifted = shifted.truth["crossing_pedestrian"][cw_t].mean()
+    assert ped_rate_source < 0.2 < 0.6 < ped_rate_shifted
+    assert (shifted.truth["map_type"] >= 2).mean() > (source.truth["map_type"] >= 2).mean() + 0.2
+    assert set(np.unique(source.domain)) == {0} and set(np.unique(shifted.domain)) == {1}
+
+
+def test_labels_cover_every_maneuver_class(source, shifted):
+    lat = np.concatenate([source.lateral_maneuver, shifted.lateral_maneuver])
+    lon = np.concatenate([source.longitudinal_maneuver, shifted.longitudinal_maneuver])
+    assert set(np.unique(lat)) == {int(m) for m in LateralManeuver}
+    assert set(np.unique(lon)) == {int(m) for m in LongitudinalManeuver}
+    # a left turn ends heading to the left of the current heading, a right turn to the right
+    step = source.future[:, -1] - source.future[:, -2]
+    final_heading = np.arctan2(step[:, 1], step[:, 0])
+    left = source.lateral_maneuver == LateralManeuver.LEFT
+    right = source.lateral_maneuver == LateralManeuver.RIGHT
+    assert np.all(final_heading[left] > 0.2) and np.all(final_heading[right] < -0.2)
+
+
+def test_map_elements_and_pedestrians(source):
+    types = source.map_polylines[..., MAP_FEATURES.index("lane_type")][:, 0]
+    assert {0, 1, 2, 3, 4} <= set(np.unique(types).astype(int))
+    cw = source.map_polylines[..., MAP_FEATURES.index("is_crosswalk")][:, 0] == 1
+    assert np.all(types[cw] == 3)
+    tangents = source.map_polylines[..., 2:4][source.map_points_mask]
+    assert np.allclose(np.linalg.norm(tangents, axis=-1), 1.0, atol=1e-4)
+    assert (source.neighbour_type == AgentType.PEDESTRIAN).any() and (source.neighbour_type == AgentType.VEHICLE).any()
+
+
+def test_bev_layers():
+    sc = generate_scenes(32, "source", seed=1, config=SyntheticConfig(with_bev=True, bev_size=32, bev_resolution=2.0))
+    assert sc.bev.shape == (32, 3, 32, 32) and sc.bev.dtype == np.uint8
+    # the target sits at row 16, column 8 with full intensity in the agent layer
+    assert np.all(sc.bev[:, 0, 16, 8] == 255)
+    assert sc.bev[:, 1].reshape(32, -1).max(1).min() == 255  # every scene shows lanes
+    # the semantic layer is lit exactly in scenes with a crosswalk or stop-line point inside the window
+    x, y = sc.map_polylines[..., 0], sc.map_polylines[..., 1]
+    special = (sc.map_polylines[..., 5] + sc.map_polylines[..., 6]) > 0
+    inside = special & sc.map_points_mask & (x >= -16) & (x < 48) & (np.abs(y) < 32)
+    scene_of = np.repeat(np.arange(32), np.diff(sc.map_offsets))
+    expected = np.bincount(scene_of, weights=inside.any(-1), minlength=32) > 0
+    assert expected.any()
+    assert np.array_equal(sc.bev[:, 2].reshape(32, -1).max(1) > 0, expected)
+
+
+def test_datamodule_splits_do_not_share_scenes_and_switch_modalities():
+    dm = SyntheticDataModule(num_train=40, num_val=20, num_test=20, with_map=False, batch_size=8)
+    dm.setup("fit")
+    dm.setup("test")
+    train, val, test = dm.datasets["train"], dm.datasets["val"], dm.datasets["test"]
+    assert not np.allclose(train.scenes.future[:20], val.scenes.future)
+    assert not np.allclose(val.scenes.future, test.scenes.future)
+    batch = next(iter(dm.train_dataloader()))
+    assert batch.map_polylines is None and batch.future.shape == (8, 12, 2)
+    dm = SyntheticDataModule(num_train=10, num_val=10, num_test=10, test_split="shifted", with_bev=True, batch_size=4)
+    dm.setup("test")
+    batch = next(iter(dm.test_dataloader()))
+    assert batch.bev.shape == (4, 3, 32, 32) and batch.bev.max() <= 1.0
+    assert torch.all(batch.domain == 1)
+    with pytest.raises(ValueError, match="num_val must be positive"):
+        SyntheticDataModule(num_val=0).setup("fit")
+
+
+def test_collate_of_real_samples(synthetic_dataset):
+    batch = collate_samples([synthetic_dataset[i] for i in range(8)], require_future=True)
+    assert batch.map_mask.any(-1).all()
+    counts = [synthetic_dataset[i].map_polylines.shape[0] for i in range(8)]
+    assert batch.map_mask.sum(-1).tolist() == counts
