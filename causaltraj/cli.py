@@ -66,6 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] in TOOLS:
         return _run_tool(args[0], args[1:])
+    if argv is None:
+        args = None  # let LightningCLI read sys.argv itself
     CausalTrajCLI(
         TrajectoryTask,
         TrajectoryDataModule,

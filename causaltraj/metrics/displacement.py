@@ -34,7 +34,11 @@ class MaskedMeanMetric(Metric):
 
     def update(self, traj: Tensor, target: Tensor, mask: Tensor | None = None, probs: Tensor | None = None) -> None:
         value = self.per_sample(traj.detach(), target, mask, None if probs is None else probs.detach())
-        ok = ~torch.isnan(value)
+        ok = torch.ones_like(value, dtype=torch.bool) if mask is None else mask.bool().any(-1)
+        if not bool(torch.isfinite(value[ok]).all()):
+            bad = (~torch.isfinite(value) & ok).nonzero().flatten()[:5].tolist()
+            raise ValueError(f"{type(self).__name__}: non-finite value for samples {bad} of this batch although "
+                             "they have valid ground truth: the predictions hold NaN/inf")
         self.sum_value += value[ok].double().sum()
         self.count += ok.sum()
 

@@ -1,0 +1,53 @@
+import math
+
+import pytest
+import torch
+
+from causaltraj.data.batch import Prediction
+from causaltraj.tasks.losses import TrajectoryLoss
+
+
+def prediction_for(batch, k=3, requires_grad=True):
+    traj = batch.future.unsqueeze(1).repeat(1, k, 1, 1) + torch.randn(batch.batch_size, k, *batch.future.shape[1:])
+    traj.requires_grad_(requires_grad)
+    scales = torch.ones_like(traj)
+    return Prediction(trajectories=traj, mode_logits=torch.zeros(batch.batch_size, k, requires_grad=True),
+                      scales=scales, lateral_logits=torch.zeros(batch.batch_size, 3, requires_grad=True),
+                      longitudinal_logits=torch.zeros(batch.batch_size, 3, requires_grad=True))
+
+
+def test_min_ade_l0_picks_the_best_mode(synthetic_batch):
+    pred = prediction_for(synthetic_batch)
+    pred.trajectories.data[:, 1] = synthetic_batch.future  # mode 1 is perfect
+    out = TrajectoryLoss(nll=False, maneuver_weight=0, learnable_weights=False)(pred, synthetic_batch)
+    assert out["l0"].abs() < 1e-6
+
+
+def test_nll_is_shifted_to_be_non_negative_and_mode_ce_targets_the_best_mode(synthetic_batch):
+    pred = prediction_for(synthetic_batch)
+    pred.trajectories.data[:, 2] = synthetic_batch.future
+    pred.scales[:] = 0.05  # at the floor with zero error: the Laplace term is exactly 0
+    out = TrajectoryLoss(maneuver_weight=0, learnable_weights=False)(pred, synthetic_batch)
+    assert out["nll"] == pytest.approx(math.log(3), abs=1e-5)  # only the uniform mode CE remains
+
+
+def test_gradients_flow_and_maneuver_labels_absent_give_zero_not_nan(synthetic_batch):
+    pred = prediction_for(synthetic_batch)
+    batch = synthetic_batch.replace(lateral_maneuver=torch.full_like(synthetic_batch.lateral_maneuver, -1),
+                                    longitudinal_maneuver=torch.full_like(synthetic_batch.lateral_maneuver, -1))
+    loss_fn = TrajectoryLoss()
+    out = loss_fn(pred, batch)
+    assert torch.isfinite(out["loss"]) and out["maneuver"] == 0
+    out["loss"].backward()
+    assert pred.trajectories.grad.abs().sum() > 0 and loss_fn.log_vars.grad is not None
+
+
+def test_wsade_weights_by_class_and_mse(synthetic_batch):
+    pred = prediction_for(synthetic_batch)
+    batch = synthetic_batch.replace(agent_type=torch.full_like(synthetic_batch.agent_type, 3))  # "other"
+    with pytest.raises(ValueError, match="unknown L0"):
+        TrajectoryLoss(l0="rmse")
+    out = TrajectoryLoss(l0="wsade", learnable_weights=False)(pred, batch)
+    assert out["l0"] == 0  # class "other" carries no weight in WSADE
+    out = TrajectoryLoss(l0="mse", learnable_weights=False)(pred, synthetic_batch)
+    assert out["l0"] > 0

@@ -1,0 +1,81 @@
+import lightning.pytorch as pl
+import pytest
+import torch
+
+from causaltraj.baselines import ConstantVelocity, GRUPredictor
+from causaltraj.data import SyntheticDataModule
+from causaltraj.data.batch import Prediction
+from causaltraj.metrics.functional import min_ade
+from causaltraj.tasks import NonFiniteLossError, TrajectoryTask
+
+
+def small_dm(**kw):
+    return SyntheticDataModule(num_train=64, num_val=32, num_test=32, batch_size=16, **kw)
+
+
+def trainer(**kw):
+    return pl.Trainer(accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                      enable_model_summary=False, **kw)
+
+
+def test_metric_names_follow_stage_slash_metric_and_skip_unreachable_k():
+    task = TrajectoryTask(GRUPredictor(num_modes=6, hidden_dim=16))
+    results = trainer().validate(task, datamodule=small_dm())[0]
+    assert {"val/minADE_1", "val/minADE_5", "val/minFDE_5", "val/MR_5"} <= set(results)
+    assert not any(k.endswith("_10") for k in results)  # 10 modes were asked for, the model has 6
+    assert all(torch.isfinite(torch.tensor(v)) for v in results.values())
+
+
+def test_constant_velocity_metrics_equal_the_functional_computation():
+    dm = small_dm(with_map=False)
+    task = TrajectoryTask(ConstantVelocity(12), eval_modes=(1,))
+    results = trainer().test(task, datamodule=dm)[0]
+    per = torch.cat([min_ade(task.model(b).trajectories, b.future, b.future_mask) for b in dm.test_dataloader()])
+    assert results["test/minADE_1"] == pytest.approx(per.mean().item(), rel=1e-5)
+
+
+def test_training_reduces_the_loss():
+    torch.manual_seed(0)
+    task = TrajectoryTask(GRUPredictor(num_modes=3, hidden_dim=32), optimizer=lambda p: torch.optim.Adam(p, lr=3e-3))
+    dm = small_dm()
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    before = task.loss_fn(task(batch), batch)["l0"].item()
+    trainer(max_epochs=15, limit_val_batches=0).fit(task, datamodule=dm)
+    after = task.loss_fn(task(batch), batch)["l0"].item()
+    assert after < 0.7 * before
+
+
+class Exploding(torch.nn.Module):
+    num_modes = 1
+
+    def __init__(self):
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.ones(()))
+
+    def forward(self, batch):
+        b, t = batch.future.shape[:2]
+        return Prediction(trajectories=torch.full((b, 1, t, 2), float("nan")) * self.w, mode_logits=torch.zeros(b, 1))
+
+
+def test_a_nan_loss_stops_training_with_the_step():
+    with pytest.raises(NonFiniteLossError, match="global step 0"):
+        trainer(max_epochs=1, num_sanity_val_steps=0).fit(TrajectoryTask(Exploding()), datamodule=small_dm())
+
+
+def test_nan_predictions_in_evaluation_fail_clearly_instead_of_reporting_nan():
+    with pytest.raises(ValueError, match="predictions hold NaN"):
+        trainer().validate(TrajectoryTask(Exploding()), datamodule=small_dm())
+
+
+def test_predict_returns_global_coordinates():
+    dm = small_dm()
+    task = TrajectoryTask(ConstantVelocity(12))
+    first = trainer().predict(task, datamodule=dm)[0]
+    assert first["trajectories"].shape == (16, 1, 12, 2) and len(first["sample_ids"]) == 16
+    scenes = dm.datasets["predict"].scenes
+    origin, heading = torch.tensor(scenes.origin[:16]), torch.tensor(scenes.heading[:16])
+    local = first["trajectories"][:, 0]
+    rot = torch.stack([torch.stack([heading.cos(), -heading.sin()], -1), torch.stack([heading.sin(), heading.cos()], -1)], -2)
+    expected = torch.einsum("bij,btj->bti", rot, local) + origin[:, None]
+    assert torch.allclose(first["trajectories_global"][:, 0], expected, atol=1e-3)

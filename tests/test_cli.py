@@ -1,0 +1,71 @@
+"""The console script: every config under configs/ runs with fast_dev_run; Lightning wiring works."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from causaltraj.cli import TOOLS, main
+
+CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").rglob("*.yaml"))
+SMALL_SYNTHETIC = ["--data.num_train", "96", "--data.num_val", "48", "--data.num_test", "48"]
+
+
+def shrink(config: Path) -> list[str]:
+    data = yaml.safe_load(config.read_text())["data"]
+    return SMALL_SYNTHETIC if data["class_path"].endswith("SyntheticDataModule") else []
+
+
+def test_configs_exist():
+    names = {p.relative_to(p.parents[1]).as_posix() for p in CONFIGS}
+    assert {"synthetic/cv.yaml", "synthetic/gru.yaml"} <= names
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.relative_to(p.parents[1]).as_posix())
+def test_every_config_runs_fast_dev_run(config, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config)]) == 0
+    assert main(["test", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config)]) == 0
+
+
+def test_fit_saves_checkpoints_and_the_resolved_config_beside_them(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    config = Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "gru.yaml"
+    main(["fit", "--config", str(config), "--trainer.max_epochs", "1", "--trainer.limit_train_batches", "2",
+          "--trainer.limit_val_batches", "1", "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC])
+    ckpt_dir = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints"
+    assert (ckpt_dir / "best.ckpt").is_file() and (ckpt_dir / "last.ckpt").is_file()
+    saved = yaml.safe_load((ckpt_dir / "config.yaml").read_text())
+    assert saved["model"]["init_args"]["model"]["class_path"] == "causaltraj.baselines.GRUPredictor"
+    assert "val/minADE_5" in capsys.readouterr().out  # the final metrics table of the best checkpoint
+    # the checkpoint alone rebuilds the model: test with the stored hyperparameters
+    assert main(["test", "--config", str(config), "--ckpt_path", str(ckpt_dir / "best.ckpt"),
+                 "--data.test_split", "shifted", "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC]) == 0
+    assert "test/minADE_5" in capsys.readouterr().out
+
+
+def test_print_config_and_tools_dispatch(capsys):
+    config = Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "gru.yaml"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fit", "--config", str(config), "--print_config"])
+    assert exit_info.value.code == 0
+    printed = yaml.safe_load(capsys.readouterr().out)
+    assert printed["data"]["class_path"] == "causaltraj.data.SyntheticDataModule"
+    assert "bench-data" in TOOLS
+
+
+def test_config_asking_for_a_missing_modality_fails_clearly(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "gru.yaml"
+    with pytest.raises(ValueError, match="use_map: false"):
+        main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", "--data.with_map", "false",
+              *SMALL_SYNTHETIC])
+
+
+def test_empty_split_is_an_error(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "cv.yaml"
+    with pytest.raises(ValueError, match="num_val must be positive"):
+        main(["validate", "--config", str(config), "--data.num_val", "0"])
