@@ -168,7 +168,7 @@ def _trace(start: np.ndarray, heading: np.ndarray, l1: np.ndarray, radius: np.nd
     kappa = in_arc * (sign / radius)
     # integrate with the mid-step heading so arcs keep their radius
     mid = 0.5 * (theta[..., 1:] + theta[..., :-1])
-    pts = np.zeros((*theta.shape, 2), dtype=np.float64)
+    pts = np.zeros((*theta.shape, 2), dtype=np.float32)
     np.cumsum(ds * np.cos(mid), axis=-1, out=pts[..., 1:, 0])
     np.cumsum(ds * np.sin(mid), axis=-1, out=pts[..., 1:, 1])
     return pts + start[..., None, :], theta, kappa
@@ -302,13 +302,15 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     # ---- routes at 1 m, with the desired-speed profile from curvature 30 m ahead
     r_pts, r_theta, r_kappa = _trace(np.stack([routes_all["x"], routes_all["y"]], -1), routes_all["heading"],
                                      routes_all["l1"], routes_all["radius"], routes_all["angle"], _ROUTE_LEN, 1.0)
-    r_pts = np.where(route_rev[..., None, None], r_pts[:, :, ::-1], r_pts)
-    r_theta = np.where(route_rev[..., None], r_theta[:, :, ::-1] + np.pi, r_theta)
-    r_kappa = np.where(route_rev[..., None], r_kappa[:, :, ::-1], r_kappa)
+    r_pts[route_rev] = r_pts[route_rev][:, ::-1]
+    r_theta[route_rev] = r_theta[route_rev][:, ::-1] + np.pi
+    r_kappa[route_rev] = r_kappa[route_rev][:, ::-1]
     v_curve = np.sqrt(_A_LAT / np.maximum(np.abs(r_kappa), 1e-6))
-    look = 30
-    padded = np.concatenate([v_curve, np.repeat(v_curve[..., -1:], look, -1)], -1)
-    v_ahead = np.lib.stride_tricks.sliding_window_view(padded, look + 1, axis=-1).min(-1)[..., :_ROUTE_LEN]
+    # minimum over the next 31 samples (30 m) by doubling windows: 5 array ops instead of 31
+    v_ahead = v_curve
+    for shift in (1, 2, 4, 8, 15):
+        ahead = np.concatenate([v_ahead[..., shift:], np.repeat(v_ahead[..., -1:], shift, -1)], -1)
+        v_ahead = np.minimum(v_ahead, ahead)
     # arc length at which each route crosses the crosswalk line (inf where it does not)
     near = (np.abs(r_pts[..., 0] - cw_x[:, None, None]) < 0.5) & \
            (r_pts[..., 1] > cw_y0[:, None, None]) & (r_pts[..., 1] < cw_y1[:, None, None])
@@ -455,10 +457,9 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
                                lanes_all["l1"], lanes_all["radius"], lanes_all["angle"], n_pts, ds)
     arc = np.arange(n_pts) * ds
     l_ok = lanes_all["valid"][..., None] & (arc <= lanes_all["length"][..., None] + 1e-6)
-    rev = lane_rev[..., None]
-    l_pts = np.where(rev[..., None], l_pts[:, :, ::-1], l_pts)
-    l_theta = np.where(rev, l_theta[:, :, ::-1] + np.pi, l_theta)
-    l_ok = np.where(rev, l_ok[:, :, ::-1], l_ok)
+    l_pts[lane_rev] = l_pts[lane_rev][:, ::-1]  # only the reversed rows are touched
+    l_theta[lane_rev] = l_theta[lane_rev][:, ::-1] + np.pi
+    l_ok[lane_rev] = l_ok[lane_rev][:, ::-1]
     # crosswalk (across the road) and stop line (across the target's approach), P points each
     frac = np.linspace(0.0, 1.0, P)
     e_pts = np.stack([np.stack([np.repeat(cw_x[:, None], P, 1), cw_y0[:, None] + (cw_y1 - cw_y0)[:, None] * frac], -1),
@@ -468,8 +469,12 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     ok = np.concatenate([l_ok.reshape(n, -1, P), e_ok], 1)
     theta = np.concatenate([l_theta.reshape(n, -1, P), np.full((n, 2, P), np.pi / 2)], 1)
     n_lane_pieces = l_pts.shape[1] * (n_pts // P)
-    near = ok & (np.linalg.norm(pts - origin[:, None, None, :], axis=-1) < cfg.map_radius)
-    sc_idx, pc_idx = np.nonzero(near.any(-1))  # row-major: grouped by scene
+    # coarse test on piece centres (a piece spans < P·ds m), exact test on the candidates only
+    centre = pts[:, :, P // 2] - origin[:, None, :]
+    cand_s, cand_p = np.nonzero((centre ** 2).sum(-1) < (cfg.map_radius + P * ds) ** 2)
+    rel = pts[cand_s, cand_p] - origin[cand_s, None, :]
+    exact = (ok[cand_s, cand_p] & ((rel ** 2).sum(-1) < cfg.map_radius ** 2)).any(-1)
+    sc_idx, pc_idx = cand_s[exact], cand_p[exact]  # row-major order: grouped by scene
     is_lane = pc_idx < n_lane_pieces
     lane_of_piece = np.minimum(pc_idx // (n_pts // P), n_lanes - 1)
     pieces = np.zeros((len(sc_idx), P, n_f), dtype=np.float32)
