@@ -209,10 +209,11 @@ def _layout(map_type: int, n: int, rng: np.random.Generator) -> tuple[_PathTable
     w, h = _JUNCTION_HALF, _LANE_W / 2
     start = -_APPROACH
     if map_type in (0, 1):  # straight or curved road: 2 lanes in the target's direction, 1 opposite
-        if map_type == 1:
+        cw_x = rng.uniform(-10.0, 30.0, n)
+        if map_type == 1:  # the bend starts shortly after the (possible) crosswalk, within the horizon
             radius = rng.uniform(40.0, 150.0, n)
             angle = rng.choice([-1.0, 1.0], n) * rng.uniform(np.pi / 3, np.pi / 2, n)
-            l1 = _APPROACH + rng.uniform(35.0, 70.0, n)
+            l1 = _APPROACH + cw_x + rng.uniform(8.0, 30.0, n)
         else:
             radius, angle, l1 = np.full(n, 1.0), np.zeros(n), np.full(n, 1e9)
         sign = np.sign(angle)
@@ -225,9 +226,7 @@ def _layout(map_type: int, n: int, rng: np.random.Generator) -> tuple[_PathTable
         routes.cols.insert(1, dict(lanes.cols[0]))  # the leader shares the target's lane
         lane_reverse = np.array([False, False, True])
         route_reverse = np.array([False, False, False, True])
-        cw_x = rng.uniform(-10.0, 30.0, n)
-        half_road = (-h - _LANE_W - h, h + _LANE_W - h)  # y-range covered by the three lanes
-        cw_y = (np.full(n, half_road[0]), np.full(n, _LANE_W))
+        cw_y = (np.full(n, -2 * _LANE_W), np.full(n, _LANE_W))  # kerb to kerb across the three lanes
     else:
         exits = [LateralManeuver.LEFT, LateralManeuver.RIGHT] if map_type == 2 else \
             [LateralManeuver.LEFT, LateralManeuver.STRAIGHT, LateralManeuver.RIGHT]
@@ -452,7 +451,10 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     # ---- map polylines: lanes sampled every point_spacing m, cut into pieces of P points; pieces
     # are culled by distance to the target *before* features are built, so cost scales with what is kept
     P, ds, n_f = cfg.polyline_points, cfg.point_spacing, len(MAP_FEATURES)
-    n_pts = int(np.ceil(2 * _APPROACH / ds / P)) * P
+    # consecutive pieces share their end point, so a lane is continuous across pieces
+    n_chunks = int(np.ceil(2 * _APPROACH / ds / (P - 1)))
+    n_pts = n_chunks * (P - 1) + 1
+    chunk_idx = np.arange(n_chunks)[:, None] * (P - 1) + np.arange(P)  # n_chunks × P
     l_pts, l_theta, _ = _trace(np.stack([lanes_all["x"], lanes_all["y"]], -1), lanes_all["heading"],
                                lanes_all["l1"], lanes_all["radius"], lanes_all["angle"], n_pts, ds)
     arc = np.arange(n_pts) * ds
@@ -465,10 +467,10 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     e_pts = np.stack([np.stack([np.repeat(cw_x[:, None], P, 1), cw_y0[:, None] + (cw_y1 - cw_y0)[:, None] * frac], -1),
                       np.stack([np.repeat(cw_x[:, None] - 3.0, P, 1), cw_y0[:, None] * (1.0 - frac)], -1)], 1)
     e_ok = np.repeat(has_cw[:, None, None], 2, 1).repeat(P, 2)
-    pts = np.concatenate([l_pts.reshape(n, -1, P, 2), e_pts], 1)  # n × pieces × P × 2
-    ok = np.concatenate([l_ok.reshape(n, -1, P), e_ok], 1)
-    theta = np.concatenate([l_theta.reshape(n, -1, P), np.full((n, 2, P), np.pi / 2)], 1)
-    n_lane_pieces = l_pts.shape[1] * (n_pts // P)
+    pts = np.concatenate([l_pts[:, :, chunk_idx].reshape(n, -1, P, 2), e_pts], 1)  # n × pieces × P × 2
+    ok = np.concatenate([l_ok[:, :, chunk_idx].reshape(n, -1, P), e_ok], 1)
+    theta = np.concatenate([l_theta[:, :, chunk_idx].reshape(n, -1, P), np.full((n, 2, P), np.pi / 2)], 1)
+    n_lane_pieces = l_pts.shape[1] * n_chunks
     # coarse test on piece centres (a piece spans < P·ds m), exact test on the candidates only
     centre = pts[:, :, P // 2] - origin[:, None, :]
     cand_s, cand_p = np.nonzero((centre ** 2).sum(-1) < (cfg.map_radius + P * ds) ** 2)
@@ -476,7 +478,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     exact = (ok[cand_s, cand_p] & ((rel ** 2).sum(-1) < cfg.map_radius ** 2)).any(-1)
     sc_idx, pc_idx = cand_s[exact], cand_p[exact]  # row-major order: grouped by scene
     is_lane = pc_idx < n_lane_pieces
-    lane_of_piece = np.minimum(pc_idx // (n_pts // P), n_lanes - 1)
+    lane_of_piece = np.minimum(pc_idx // n_chunks, n_lanes - 1)
     pieces = np.zeros((len(sc_idx), P, n_f), dtype=np.float32)
     k_rot = rot[sc_idx]
     pieces[..., 0:2] = np.einsum("mij,mpj->mpi", k_rot, pts[sc_idx, pc_idx] - origin[sc_idx, None])

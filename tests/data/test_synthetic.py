@@ -132,3 +132,14 @@ def test_collate_of_real_samples(synthetic_dataset):
     assert batch.map_mask.any(-1).all()
     counts = [synthetic_dataset[i].map_polylines.shape[0] for i in range(8)]
     assert batch.map_mask.sum(-1).tolist() == counts
+
+
+def test_a_datamodule_that_finds_no_samples_says_so():
+    from causaltraj.data.datamodule import TrajectoryDataModule
+
+    class Empty(TrajectoryDataModule):
+        def build_dataset(self, split):
+            return []
+
+    with pytest.raises(ValueError, match="Empty: split 'train' has 0 samples"):
+        Empty().setup("fit")
