@@ -64,13 +64,16 @@ class SyntheticTrajectoryDataset(Dataset):
 
 
 class SyntheticDataModule(TrajectoryDataModule):
-    """The embedded benchmark. Train / val / iid test come from the ``source`` domain, the shifted test
-    from the ``shifted`` domain (same mechanisms, different S and T distributions); every split has
-    its own seed derived from ``seed``, so splits never share scenes.
+    """The embedded benchmark. Train, val and the ``iid`` test come from ``train_domain``; the
+    ``shifted`` test comes from the other domain (same mechanisms, different S and T distributions).
+    Every (domain, split) pair has its own seed derived from ``seed``, so splits never share scenes and
+    the test scenes of a domain are the same whichever domain was trained on.
 
     Args:
         num_train, num_val, num_test: scenes per split.
-        test_split: ``iid`` (source domain) or ``shifted`` for the test (and predict) stage.
+        train_domain: ``source`` (the planted spurious correlation) or ``shifted`` (an in-domain
+            reference for the shifted test).
+        test_split: ``iid`` or ``shifted`` for the test (and predict) stage.
         seed: master seed.
         history_steps, future_steps, dt: observation sampling (steps, steps, seconds).
         with_map: provide map polylines (switch off to test map-free predictors).
@@ -87,6 +90,7 @@ class SyntheticDataModule(TrajectoryDataModule):
         num_val: int = 1000,
         num_test: int = 2000,
         test_split: Literal["iid", "shifted"] = "iid",
+        train_domain: Literal["source", "shifted"] = "source",
         seed: int = 0,
         history_steps: int = 6,
         future_steps: int = 12,
@@ -102,7 +106,10 @@ class SyntheticDataModule(TrajectoryDataModule):
         super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory)
         if test_split not in ("iid", "shifted"):
             raise ValueError(f"test_split must be 'iid' or 'shifted', got {test_split!r}")
+        if train_domain not in ("source", "shifted"):
+            raise ValueError(f"train_domain must be 'source' or 'shifted', got {train_domain!r}")
         self.save_hyperparameters()
+        self.train_domain = train_domain
         self.sizes = {"train": num_train, "val": num_val, "test": num_test, "predict": num_test}
         self.test_split = test_split
         self.seed = seed
@@ -111,18 +118,24 @@ class SyntheticDataModule(TrajectoryDataModule):
                                       with_bev=with_bev, bev_size=bev_size, bev_resolution=bev_resolution)
         self.map_features = MAP_FEATURES if with_map else None
 
-    def split_seed(self, split: str) -> int:
-        code = {"train": 0, "val": 1, "iid": 2, "shifted": 3}[split]
-        return int(np.random.SeedSequence([self.seed, code]).generate_state(1)[0])
+    def split_seed(self, domain: str, split: str) -> int:
+        codes = ({"source": 0, "shifted": 1}[domain], {"train": 0, "val": 1, "test": 2}[split])
+        return int(np.random.SeedSequence([self.seed, *codes]).generate_state(1)[0])
+
+    def domain_of(self, split: Split) -> str:
+        if split in ("train", "val") or self.test_split == "iid":
+            return self.train_domain
+        return "source" if self.train_domain == "shifted" else "shifted"
 
     def build_dataset(self, split: Split) -> SyntheticTrajectoryDataset:
         n = self.sizes[split]
         if n <= 0:
             raise ValueError(f"SyntheticDataModule: num_{'test' if split == 'predict' else split} must be "
                              f"positive, got {n}")
-        key = split if split in ("train", "val") else self.test_split
-        domain = "shifted" if key == "shifted" else "source"
+        domain = self.domain_of(split)
+        kind = "test" if split == "predict" else split
         start = time.perf_counter()
-        scenes = generate_scenes(n, domain, seed=self.split_seed(key), config=self.config)
-        rank_zero_info(f"synthetic {key}: {n} scenes of domain {domain!r} in {time.perf_counter() - start:.1f} s")
-        return SyntheticTrajectoryDataset(scenes, key, with_map=self.with_map, with_future=split != "predict")
+        scenes = generate_scenes(n, domain, seed=self.split_seed(domain, kind), config=self.config)
+        rank_zero_info(f"synthetic {split}: {n} scenes of domain {domain!r} in {time.perf_counter() - start:.1f} s")
+        return SyntheticTrajectoryDataset(scenes, f"{domain}-{kind}", with_map=self.with_map,
+                                          with_future=split != "predict")

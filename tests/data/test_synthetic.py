@@ -123,6 +123,12 @@ def test_datamodule_splits_do_not_share_scenes_and_switch_modalities():
     batch = next(iter(dm.test_dataloader()))
     assert batch.bev.shape == (4, 3, 32, 32) and batch.bev.max() <= 1.0
     assert torch.all(batch.domain == 1)
+    # the shifted test set is the same scenes whichever domain is trained on; iid follows training
+    a = SyntheticDataModule(num_test=16, test_split="shifted")
+    b = SyntheticDataModule(num_test=16, test_split="iid", train_domain="shifted")
+    a.setup("test")
+    b.setup("test")
+    assert np.array_equal(a.datasets["test"].scenes.future, b.datasets["test"].scenes.future)
     with pytest.raises(ValueError, match="num_val must be positive"):
         SyntheticDataModule(num_val=0).setup("fit")
 
