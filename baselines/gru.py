@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+from causaltraj.plugins.host import SceneTokens
 from einops import rearrange, repeat
 from torch import Tensor, nn
 
 from causaltraj.data.batch import AGENT_FEATURES, Prediction, SceneBatch
-from causaltraj.plugins.host import SceneTokens
 
 _NUM_AGENT_TYPES = 4
 

@@ -4,4 +4,4 @@ from causaltraj.data.batch import Prediction, SceneBatch, TrajectorySample, coll
 
 __version__ = "0.1.0"
 
-__all__ = ["Prediction", "SceneBatch", "TrajectorySample", "collate_samples", "__version__"]
+__all__ = ["Prediction", "SceneBatch", "TrajectorySample", "__version__", "collate_samples"]

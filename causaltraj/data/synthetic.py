@@ -125,7 +125,7 @@ class SyntheticScenes:
             offsets.append(p.map_offsets[1:] + offsets[-1][-1])
         n_max = max(p.neighbour_history.shape[1] for p in parts)
 
-        def pad_nb(a: np.ndarray, fill: float | int | bool) -> np.ndarray:
+        def pad_nb(a: np.ndarray, fill: float | bool) -> np.ndarray:
             widths = [(0, 0), (0, n_max - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
             return np.pad(a, widths, constant_values=fill)
 
@@ -183,7 +183,7 @@ class _PathTable:
 
     def add(self, x, y, heading, l1=1e9, radius=1.0, angle=0.0, length=1e9, lane_type=0,
             turn=LateralManeuver.STRAIGHT, crosses_crosswalk=False) -> None:
-        full = lambda v: np.broadcast_to(np.asarray(v, dtype=np.float64), (self.n,)).copy()  # noqa: E731
+        full = lambda v: np.broadcast_to(np.asarray(v, dtype=np.float64), (self.n,)).copy()
         self.cols.append(dict(x=full(x), y=full(y), heading=full(heading), l1=full(l1), radius=full(radius),
                               angle=full(angle), length=full(length), lane_type=full(lane_type),
                               turn=full(int(turn)), crosses=full(crosses_crosswalk)))
@@ -352,7 +352,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     edge_y = np.where(side_sign > 0, cw_y1, cw_y0)
     ped0 = np.stack([cw_x + rng.uniform(-1.2, 1.2, n), edge_y], -1)
     ped_vel = np.stack([np.zeros(n), -side_sign * ped_speed], -1)
-    side_present = (rng.integers(0, n_side + 1, n)[:, None] > np.arange(n_side)) & (map_type[:, None] >= 0)
+    side_present = rng.integers(0, n_side + 1, n)[:, None] > np.arange(n_side)
     side_y = np.where(rng.random((n, n_side)) < 0.5, cw_y0[:, None] - 2.5, cw_y1[:, None] + 2.5)
     side_x0 = rng.uniform(-70.0, 50.0, (n, n_side))
     side_vx = rng.choice([-1.0, 1.0], (n, n_side)) * rng.uniform(0.8, 1.5, (n, n_side))

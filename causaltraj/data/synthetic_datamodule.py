@@ -12,7 +12,12 @@ from torch.utils.data import Dataset
 
 from causaltraj.data.batch import TrajectorySample
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
-from causaltraj.data.synthetic import MAP_FEATURES, SyntheticConfig, SyntheticScenes, generate_scenes
+from causaltraj.data.synthetic import (
+    MAP_FEATURES,
+    SyntheticConfig,
+    SyntheticScenes,
+    generate_scenes,
+)
 
 
 class SyntheticTrajectoryDataset(Dataset):

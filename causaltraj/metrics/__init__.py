@@ -4,4 +4,4 @@ from causaltraj.metrics.displacement import MaskedMeanMetric, MinADE, MinFDE, Mi
 from causaltraj.metrics.rmse import RMSEPerHorizon
 from causaltraj.metrics.weighted_displacement import WSADE, WSFDE
 
-__all__ = ["MaskedMeanMetric", "MinADE", "MinFDE", "MissRate", "RMSEPerHorizon", "WSADE", "WSFDE"]
+__all__ = ["WSADE", "WSFDE", "MaskedMeanMetric", "MinADE", "MinFDE", "MissRate", "RMSEPerHorizon"]

@@ -65,7 +65,7 @@ def test_planted_spurious_correlation_and_domain_shift(source, shifted):
     cw_s, cw_t = source.truth["crosswalk"], shifted.truth["crosswalk"]
     ped_rate_source = source.truth["crossing_pedestrian"][cw_s].mean()
     ped_rate_shifted = shifted.truth["crossing_pedestrian"][cw_t].mean()
-    assert ped_rate_source < 0.2 < 0.6 < ped_rate_shifted
+    assert ped_rate_source < 0.2 and ped_rate_shifted > 0.6
     assert (shifted.truth["map_type"] >= 2).mean() > (source.truth["map_type"] >= 2).mean() + 0.2
     assert set(np.unique(source.domain)) == {0} and set(np.unique(shifted.domain)) == {1}
 

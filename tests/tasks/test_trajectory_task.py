@@ -1,8 +1,8 @@
 import lightning.pytorch as pl
 import pytest
 import torch
-
 from causaltraj.baselines import ConstantVelocity, GRUPredictor
+
 from causaltraj.data import SyntheticDataModule
 from causaltraj.data.batch import Prediction
 from causaltraj.metrics.functional import min_ade
