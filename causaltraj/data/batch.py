@@ -62,6 +62,11 @@ class BatchValidationError(ValueError):
     """Raised when a sample or batch violates the data contract; the message names the sample and field."""
 
 
+def _shift_next(x: Tensor, dim: int) -> Tensor:
+    """x[t + 1] along ``dim`` (the last entry repeats)."""
+    return torch.cat([x.narrow(dim, 1, x.shape[dim] - 1), x.narrow(dim, x.shape[dim] - 1, 1)], dim)
+
+
 def agent_features_from_positions(xy: Tensor, mask: Tensor, dt: float) -> Tensor:
     """Derive :data:`AGENT_FEATURES` from positions.
 
@@ -71,22 +76,30 @@ def agent_features_from_positions(xy: Tensor, mask: Tensor, dt: float) -> Tensor
         dt: step length in seconds.
 
     Returns:
-        ``... × T × 6`` features (x, y, vx, vy, ax, ay). Velocities are backward differences
-        (the first valid step copies the next one); derivatives that touch an invalid step are 0.
+        ``... × T × 6`` features (x, y, vx, vy, ax, ay), 0 at invalid steps. Velocity at t is the
+        backward difference of two valid steps; at a valid step without a valid predecessor (the first
+        observation, or the first after a gap) it copies the next step's velocity when that exists,
+        else 0. Acceleration is treated the same way on velocities.
     """
+    zeros = torch.zeros_like(xy)
     if xy.shape[-2] < 2:
-        zeros = torch.zeros_like(xy)
-        return torch.cat([xy, zeros, zeros], dim=-1) * mask.unsqueeze(-1)
-    m = mask.unsqueeze(-1).to(xy.dtype)
-    vel = torch.zeros_like(xy)
-    both = m[..., 1:, :] * m[..., :-1, :]
-    vel[..., 1:, :] = (xy[..., 1:, :] - xy[..., :-1, :]) / dt * both
-    # the oldest step has no predecessor: reuse the following velocity rather than claim rest
-    vel[..., 0, :] = vel[..., 1, :]
-    acc = torch.zeros_like(xy)
-    acc[..., 1:, :] = (vel[..., 1:, :] - vel[..., :-1, :]) / dt * both
-    acc[..., 0, :] = acc[..., 1, :]
-    return torch.cat([xy, vel, acc], dim=-1) * m
+        return torch.cat([xy * mask.unsqueeze(-1), zeros, zeros], dim=-1)
+    m = mask.bool()
+
+    def backward_diff(v: Tensor, ok: Tensor) -> tuple[Tensor, Tensor]:
+        both = torch.zeros_like(ok)
+        both[..., 1:] = ok[..., 1:] & ok[..., :-1]
+        d = torch.zeros_like(v)
+        d[..., 1:, :] = (v[..., 1:, :] - v[..., :-1, :]) / dt
+        d = torch.where(both.unsqueeze(-1), d, zeros)
+        # a valid step without a predecessor borrows the following step's derivative
+        borrow = ok & ~both & _shift_next(both, -1)
+        d = torch.where(borrow.unsqueeze(-1), _shift_next(d, -2), d)
+        return d, both | borrow
+
+    vel, vel_ok = backward_diff(torch.where(m.unsqueeze(-1), xy, zeros), m)
+    acc, _ = backward_diff(vel, vel_ok)
+    return torch.cat([xy, vel, acc], dim=-1) * m.unsqueeze(-1)
 
 
 @dataclass
@@ -141,6 +154,9 @@ class TrajectorySample:
             fail(f"neighbour_history must be N_a x {t_h} x {f_a}, got shape {tuple(nh.shape)}")
         _expect(fail, "neighbour_history_mask", self.neighbour_history_mask, nh.shape[:2])
         _expect(fail, "neighbour_type", self.neighbour_type, nh.shape[:1])
+        if tuple(self.origin.shape) != (2,) or self.heading.numel() != 1:
+            fail(f"origin must have shape (2,) and heading one value, got {tuple(self.origin.shape)} and "
+                 f"{tuple(self.heading.shape)}")
         if not bool(self.target_history_mask.any()):
             fail("target_history_mask has no valid step: the target is never observed")
         if self.map_polylines is not None:

@@ -81,7 +81,8 @@ class SyntheticConfig:
     dt: float = 0.5
     sim_dt: float = 0.1
     warmup: float = 2.0
-    map_radius: float = 60.0  # polylines with a point closer than this to the target are kept (m)
+    map_radius: float = 60.0  # pieces with a point this close to the map centre are kept (m)
+    map_ahead: float = 30.0  # the map centre lies this far ahead of the target, where its future goes (m)
     neighbour_radius: float = 80.0
     polyline_points: int = 10
     point_spacing: float = 2.0  # m between map points
@@ -329,7 +330,13 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     present[:, 2:] = rng.integers(0, domain.max_other_vehicles + 1, n)[:, None] > np.arange(n_veh - 2)
     factor = rng.uniform(0.85, 1.1, (n, n_veh))
     factor[:, 1] *= rng.uniform(0.6, 1.0, n)  # leaders are often slower: following matters
-    obs_end = cfg.warmup + (cfg.history_steps - 1) * cfg.dt
+    n_obs = cfg.history_steps + cfg.future_steps
+    # the simulation step divides dt exactly, so observations are exactly dt apart
+    sub = max(1, int(round(cfg.dt / cfg.sim_dt)))
+    sim_dt = cfg.dt / sub
+    obs_first = int(round(cfg.warmup / sim_dt))
+    n_sim = obs_first + (n_obs - 1) * sub + 1
+    obs_end = obs_first * sim_dt + (cfg.history_steps - 1) * cfg.dt
     ref = np.where(has_cw, cw_x, np.where(map_type >= 2, -_JUNCTION_HALF, 0.0)) + _APPROACH
     v_des0 = speed_limit[:, None] * factor
     dist_at_obs = rng.uniform(5.0, 70.0, n)
@@ -354,17 +361,15 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     ped_vel = np.stack([np.zeros(n), -side_sign * ped_speed], -1)
     side_present = rng.integers(0, n_side + 1, n)[:, None] > np.arange(n_side)
     side_y = np.where(rng.random((n, n_side)) < 0.5, cw_y0[:, None] - 2.5, cw_y1[:, None] + 2.5)
-    side_x0 = rng.uniform(-70.0, 50.0, (n, n_side))
-    side_vx = rng.choice([-1.0, 1.0], (n, n_side)) * rng.uniform(0.8, 1.5, (n, n_side))
+    # strollers keep to the approach's sidewalk: they start before the junction or bend and walk away
+    # from it, so they never step into a lane (and never trigger yielding: they do not cross)
+    side_x0 = rng.uniform(-70.0, 0.0, (n, n_side)) + np.minimum(cw_x, -_JUNCTION_HALF - 4.0)[:, None]
+    side_vx = -rng.uniform(0.8, 1.5, (n, n_side))
 
     def crossing_ped(t: float) -> np.ndarray:
         return ped0 + ped_vel * (t - t_edge)[:, None]
 
     # ---- simulate
-    n_obs = cfg.history_steps + cfg.future_steps
-    sub = int(round(cfg.dt / cfg.sim_dt))
-    n_sim = int(round(cfg.warmup / cfg.sim_dt)) + (n_obs - 1) * sub + 1
-    obs_first = int(round(cfg.warmup / cfg.sim_dt))
     veh_xy = np.zeros((n, n_veh, n_obs, 2))
     veh_v = np.zeros((n, n_veh, n_obs))
     veh_head = np.zeros((n, n_veh, n_obs))
@@ -372,7 +377,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     yielded = np.zeros(n, dtype=bool)
     a_max, b_comf, t_gap, s0 = 1.5, 2.0, 1.2, 2.0
     for step in range(n_sim):  # time steps only; every scene and agent advances in one array op
-        t = step * cfg.sim_dt
+        t = step * sim_dt
         pos = _interp(r_pts, scene, veh_route, s)
         head = _interp(r_theta, scene, veh_route, s)
         cos, sin = np.cos(head), np.sin(head)
@@ -392,7 +397,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
         blocked = cross & (on_cw | approaching)
         gap_stop = np.take_along_axis(s_stop, veh_route, 1) - s - _VEH_LEN / 2
         can_stop = gap_stop > v ** 2 / (2 * 6.0)
-        stop_obstacle = blocked[:, None] & (gap_stop > -0.5) & can_stop & present
+        stop_obstacle = blocked[:, None] & can_stop & present
         yielded |= stop_obstacle[:, 0]
         use_stop = stop_obstacle & (gap_stop < gap_min)
         gap_eff = np.where(use_stop, np.maximum(gap_stop, 0.1), gap_min)
@@ -409,8 +414,8 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
             ped_xy[:, 0, k] = p
             ped_xy[:, 1:, k, 0] = side_x0 + side_vx * t
             ped_xy[:, 1:, k, 1] = side_y
-        v_new = np.maximum(v + acc * cfg.sim_dt, 0.0)
-        s = np.minimum(s + 0.5 * (v + v_new) * cfg.sim_dt, _ROUTE_LEN - 1.0)
+        v_new = np.maximum(v + acc * sim_dt, 0.0)
+        s = np.minimum(s + 0.5 * (v + v_new) * sim_dt, _ROUTE_LEN - 1.0)
         v = v_new
     ped_present = np.concatenate([cross[:, None], side_present], 1)
 
@@ -472,9 +477,10 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     theta = np.concatenate([l_theta[:, :, chunk_idx].reshape(n, -1, P), np.full((n, 2, P), np.pi / 2)], 1)
     n_lane_pieces = l_pts.shape[1] * n_chunks
     # coarse test on piece centres (a piece spans < P·ds m), exact test on the candidates only
-    centre = pts[:, :, P // 2] - origin[:, None, :]
+    map_centre = origin + cfg.map_ahead * np.stack([np.cos(heading), np.sin(heading)], -1)
+    centre = pts[:, :, P // 2] - map_centre[:, None, :]
     cand_s, cand_p = np.nonzero((centre ** 2).sum(-1) < (cfg.map_radius + P * ds) ** 2)
-    rel = pts[cand_s, cand_p] - origin[cand_s, None, :]
+    rel = pts[cand_s, cand_p] - map_centre[cand_s, None, :]
     exact = (ok[cand_s, cand_p] & ((rel ** 2).sum(-1) < cfg.map_radius ** 2)).any(-1)
     sc_idx, pc_idx = cand_s[exact], cand_p[exact]  # row-major order: grouped by scene
     is_lane = pc_idx < n_lane_pieces
@@ -493,6 +499,13 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     counts = np.bincount(sc_idx, minlength=n)
     offsets = np.concatenate([[0], np.cumsum(counts)])
 
+    # the dataset's "global" frame: each scene is placed with a random rigid transform, so that the
+    # target-frame transform is exercised with arbitrary headings and offsets, as in real logs
+    phi = rng.uniform(-np.pi, np.pi, n)
+    shift = rng.uniform(-1000.0, 1000.0, (n, 2))
+    c, s_ = np.cos(phi), np.sin(phi)
+    global_origin = np.stack([c * origin[:, 0] - s_ * origin[:, 1], s_ * origin[:, 0] + c * origin[:, 1]], -1) + shift
+    global_heading = np.angle(np.exp(1j * (heading + phi)))
     future = veh_local[:, 0, cfg.history_steps:]
     tgt_hist = torch.from_numpy(veh_local[:, 0, hist]).float()
     th_mask = torch.ones(tgt_hist.shape[:2], dtype=torch.bool)
@@ -529,8 +542,8 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
         map_polylines=pieces,
         map_points_mask=pieces_ok,
         map_offsets=offsets.astype(np.int64),
-        origin=origin.astype(np.float32),
-        heading=heading.astype(np.float32),
+        origin=global_origin.astype(np.float32),
+        heading=global_heading.astype(np.float32),
         lateral_maneuver=lateral.astype(np.int64),
         longitudinal_maneuver=longitudinal.astype(np.int64),
         domain=np.full(n, domain_id, dtype=np.int64),

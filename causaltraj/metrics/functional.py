@@ -62,7 +62,9 @@ def ade_per_mode(traj: Tensor, target: Tensor, mask: Tensor | None = None) -> Te
     """Masked mean displacement of every mode: B × K (NaN where a sample has no valid step)."""
     traj = _as_modes(traj)
     m = _check(traj, target, mask)
-    d = displacement(traj, target) * m.unsqueeze(1)
+    d = displacement(traj, target)
+    # where, not multiply: a NaN at a masked step must not leak into the result
+    d = torch.where(m.unsqueeze(1), d, torch.zeros_like(d))
     return d.sum(-1) / m.sum(-1, keepdim=True)  # 0 / 0 = NaN for empty futures, by design
 
 
@@ -103,7 +105,9 @@ def miss(traj: Tensor, target: Tensor, mask: Tensor | None = None, probs: Tensor
     d = displacement(modes, target).masked_fill(~m.unsqueeze(1), float("-inf"))
     best = d.max(-1).values.min(-1).values
     out = (best >= threshold).to(target.dtype)
-    return torch.where(m.any(-1), out, torch.full_like(out, float("nan")))
+    # a NaN prediction is not a hit: propagate it, as for the other metrics
+    undefined = ~m.any(-1) | torch.isnan(best)
+    return torch.where(undefined, torch.full_like(out, float("nan")), out)
 
 
 def squared_error_per_step(traj: Tensor, target: Tensor, mask: Tensor | None = None,
@@ -115,4 +119,5 @@ def squared_error_per_step(traj: Tensor, target: Tensor, mask: Tensor | None = N
     """
     best = top_k_modes(traj, probs, 1)[:, 0]
     m = _check(best.unsqueeze(1), target, mask)
-    return ((best - target) ** 2).sum(-1) * m
+    se = ((best - target) ** 2).sum(-1)
+    return torch.where(m, se, torch.zeros_like(se))

@@ -45,7 +45,8 @@ class _WeightedDisplacement(Metric):
         best = F.top_k_modes(traj.detach(), None if probs is None else probs.detach(), 1)
         m = torch.ones(target.shape[:2], dtype=torch.bool, device=target.device) if mask is None else mask.bool()
         if self.kind == "ADE":
-            d = F.displacement(best, target)[:, 0] * m
+            d = F.displacement(best, target)[:, 0]
+            d = torch.where(m, d, torch.zeros_like(d))
             err, cnt = d.sum(-1), m.sum(-1).to(d.dtype)
         else:
             err = torch.nan_to_num(F.fde_per_mode(best, target, m)[:, 0], nan=0.0)

@@ -75,14 +75,14 @@ class TrajectoryLoss(nn.Module):
             w = self.class_weights[batch.agent_type.clamp(min=0, max=3)] * (batch.agent_type >= 0)
             l0 = (ade[arange, best] * w).sum() / w.sum().clamp(min=1e-6)
         else:
-            se = ((traj[arange, best] - target) ** 2).sum(-1) * mask
-            l0 = se.sum() / mask.sum().clamp(min=1)
+            se = ((traj[arange, best] - target) ** 2).sum(-1)
+            l0 = torch.where(mask, se, torch.zeros_like(se)).sum() / mask.sum().clamp(min=1)
         terms = {"l0": l0}
         if self.nll and pred.scales is not None:
             scale = pred.scales[arange, best].clamp(min=self.scale_floor)  # B × T × 2
             err = (traj[arange, best] - target).abs()
             per_step = (torch.log(2 * scale) + err / scale).sum(-1) - 2 * math.log(2 * self.scale_floor)
-            nll = (per_step * mask).sum() / mask.sum().clamp(min=1)
+            nll = torch.where(mask, per_step, torch.zeros_like(per_step)).sum() / mask.sum().clamp(min=1)
             if pred.num_modes > 1:
                 nll = nll + F.cross_entropy(pred.mode_logits, best)
             terms["nll"] = nll

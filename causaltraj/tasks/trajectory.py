@@ -113,7 +113,7 @@ class TrajectoryTask(pl.LightningModule):
         if batch.future is None:
             raise ValueError(f"{stage} batch has no ground-truth future; use `predict` for unlabelled data")
         metrics.update(**self._metric_inputs(pred, batch))
-        self.log(f"{stage}/loss", self.loss_fn(pred, batch)["loss"], batch_size=batch.batch_size)
+        self.log(f"{stage}/loss", self.loss_fn(pred, batch)["loss"], batch_size=batch.batch_size, sync_dist=True)
 
     def validation_step(self, batch: SceneBatch, batch_idx: int) -> None:
         self._eval_step(batch, self.val_metrics, "val")

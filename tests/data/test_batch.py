@@ -111,3 +111,13 @@ def test_agent_features_match_finite_differences():
     mask = torch.tensor([False, True, True, True, True, True])
     feats = agent_features_from_positions(torch.tensor(xy, dtype=torch.float32), mask, 0.5)
     assert feats[0].abs().sum() == 0 and torch.allclose(feats[2, 2:4], torch.tensor(vel[1], dtype=torch.float32))
+
+
+def test_agent_features_after_missing_steps_have_no_spurious_jumps():
+    # 10 m/s along x, observed from step 2 and with a gap at step 4: velocity is 10 everywhere it
+    # is observed, acceleration 0, invalid steps are 0
+    xy = torch.stack([10 * torch.arange(7) * 0.5, torch.zeros(7)], -1)
+    mask = torch.tensor([False, False, True, True, False, True, True])
+    feats = agent_features_from_positions(xy, mask, 0.5)
+    assert feats[mask, 2].tolist() == [10.0] * 4 and feats[mask, 4].abs().max() == 0
+    assert feats[~mask].abs().sum() == 0

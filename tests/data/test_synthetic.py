@@ -25,10 +25,41 @@ def test_deterministic_by_seed_and_seed_sensitive():
     assert not np.allclose(a.future, c.future)
 
 
-def test_chunking_concatenates_consistently():
+def test_chunking_keeps_each_scene_with_its_own_map():
     sc = generate_scenes(70, "source", seed=5, chunk_size=32)
     assert len(sc) == 70 and sc.map_offsets[-1] == len(sc.map_polylines)
-    assert np.all(np.diff(sc.map_offsets) > 0)
+    lanes = sc.map_polylines[..., 7] <= 2
+    for i in range(70):  # the target drives on lanes: its future lies on its own scene's lane points
+        a, b = sc.map_offsets[i], sc.map_offsets[i + 1]
+        pts = sc.map_polylines[a:b][sc.map_points_mask[a:b] & lanes[a:b]][:, :2]
+        fut = sc.future[i][np.linalg.norm(sc.future[i] - [30.0, 0.0], axis=-1) < 55]
+        d = np.linalg.norm(fut[:, None] - pts[None], axis=-1).min(1)
+        assert d.max() < 1.5, f"scene {i}: future point {d.max():.1f} m away from its lanes"
+
+
+def test_observations_are_exactly_dt_apart_for_any_dt():
+    # the same 2.5 s history and 3 s future, sampled at 4 Hz and at 2 Hz, describe the same motion
+    fine = generate_scenes(200, "source", seed=9, config=SyntheticConfig(history_steps=11, future_steps=12, dt=0.25))
+    coarse = generate_scenes(200, "source", seed=9, config=SyntheticConfig(history_steps=6, future_steps=6, dt=0.5))
+    gap = np.linalg.norm(fine.future[:, -1] - coarse.future[:, -1], axis=-1)
+    assert np.median(gap) < 0.5
+    speed_fine = np.linalg.norm(fine.target_history[:, -1, 2:4], axis=-1)
+    speed_coarse = np.linalg.norm(coarse.target_history[:, -1, 2:4], axis=-1)
+    assert np.median(np.abs(speed_fine - speed_coarse)) < 0.3
+
+
+def test_global_frame_varies_and_inverts_the_target_frame(synthetic_dataset):
+    from causaltraj.data.batch import collate_samples
+
+    sc = synthetic_dataset.scenes
+    assert np.std(sc.heading) > 1.0 and np.std(sc.origin) > 100
+    batch = collate_samples([synthetic_dataset[i] for i in range(32)])
+    glob = batch.to_global(batch.target_history[..., :2])
+    step = glob[:, -1] - glob[:, -2]  # the target moves along its heading in the global frame
+    moving = step.norm(dim=-1) > 0.5
+    direction = torch.stack([batch.heading.cos(), batch.heading.sin()], -1)
+    cosine = (step[moving] * direction[moving]).sum(-1) / step[moving].norm(dim=-1)
+    assert moving.sum() > 10 and torch.all(cosine > 0.999)
 
 
 def test_target_frame_convention(source):
@@ -49,6 +80,29 @@ def test_trace_draws_arcs_of_the_requested_radius():
     centre = np.array([10.0, 30.0])
     assert np.allclose(np.linalg.norm(arc - centre, axis=-1), 30.0, atol=0.05)
     assert np.isclose(theta[0, -1], np.pi / 2) and np.isclose(kappa[0, 100], 1 / 30)
+
+
+def test_intervening_on_crossing_pedestrians_only_slows_the_target_down():
+    # same seed, same scenes: do(pedestrian at every crosswalk) vs do(no pedestrian anywhere)
+    from causaltraj.data.synthetic import DOMAINS, DomainConfig
+
+    base = DOMAINS["source"]
+    kw = {f: getattr(base, f) for f in DomainConfig.__dataclass_fields__ if f not in ("name", "pedestrian_at_crosswalk_prob")}
+    with_ped = generate_scenes(600, DomainConfig(name="with", pedestrian_at_crosswalk_prob=1.0, **kw), seed=11)
+    without = generate_scenes(600, DomainConfig(name="without", pedestrian_at_crosswalk_prob=0.0, **kw), seed=11)
+    travel_with = np.linalg.norm(with_ped.future[:, -1], axis=-1)
+    travel_without = np.linalg.norm(without.future[:, -1], axis=-1)
+    cw = with_ped.truth["crosswalk"]
+    assert np.array_equal(cw, without.truth["crosswalk"]) and not without.truth["target_yielded"].any()
+    # no crosswalk → no pedestrian → identical futures
+    np.testing.assert_allclose(with_ped.future[~cw], without.future[~cw], atol=1e-4)
+    # a pedestrian never makes the target go further, and makes it yield in many crosswalk scenes
+    assert np.all(travel_with[cw] <= travel_without[cw] + 1e-3)
+    yielded = with_ped.truth["target_yielded"]
+    assert yielded[cw].mean() > 0.3
+    assert np.all(travel_with[yielded] < travel_without[yielded] - 0.25)
+    # and a target that did not yield is (practically) unaffected by the pedestrian
+    assert np.all(travel_without[cw & ~yielded] - travel_with[cw & ~yielded] < 1.0)
 
 
 def test_yielding_happens_iff_a_pedestrian_crosses(source, shifted):

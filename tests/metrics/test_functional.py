@@ -94,3 +94,17 @@ def test_parity_with_nuscenes_devkit(k):
         assert ours["ade"][i] == pytest.approx(ade, rel=1e-9)
         assert ours["fde"][i] == pytest.approx(fde, rel=1e-9)
         assert ours["miss"][i] == pytest.approx(float(miss))
+
+
+def test_nan_predictions_propagate_and_masked_steps_never_leak():
+    target = torch.zeros(2, 3, 2)
+    traj = torch.zeros(2, 2, 3, 2)
+    traj[0, 0] = float("nan")  # sample 0: one NaN mode, one far mode → undefined, not a "hit"
+    traj[0, 1] = 10.0
+    assert torch.isnan(F.miss(traj, target)[0]) and F.miss(traj, target)[1] == 0
+    traj = torch.zeros(1, 1, 3, 2)
+    traj[0, 0, 2] = float("nan")  # NaN only at a masked step
+    mask = torch.tensor([[True, True, False]])
+    for fn in (F.min_ade, F.min_fde, F.miss):
+        assert fn(traj, target[:1], mask).tolist() == [0.0]
+    assert F.squared_error_per_step(traj, target[:1], mask).tolist() == [[0.0, 0.0, 0.0]]

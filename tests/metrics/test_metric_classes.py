@@ -105,3 +105,9 @@ def test_rmse_per_horizon_against_numpy():
         assert out[name].item() == pytest.approx(np.sqrt(se.mean()) * 0.3048, rel=1e-5)
     with pytest.raises(ValueError, match="outside 1..25"):
         RMSEPerHorizon(num_steps=25, horizons=(30,))
+
+
+def test_a_nan_prediction_on_a_valid_sample_is_an_error_not_a_hit():
+    traj = torch.full((1, 2, 3, 2), float("nan"))
+    with pytest.raises(ValueError, match="predictions hold NaN"):
+        MissRate(k=2).update(traj, torch.zeros(1, 3, 2))
