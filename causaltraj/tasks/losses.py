@@ -101,4 +101,6 @@ class TrajectoryLoss(nn.Module):
         total = terms["l0"] * torch.exp(-s[0]) + s[0] if self.learnable_weights else terms["l0"]
         if "nll" in terms:
             total = total + (terms["nll"] * torch.exp(-s[1]) + s[1] if self.learnable_weights else terms["nll"])
+        elif self.learnable_weights:
+            total = total + 0.0 * s[1]  # keep λ_1 in the graph: DDP rejects parameters without gradients
         return total

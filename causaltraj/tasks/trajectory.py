@@ -99,9 +99,9 @@ class TrajectoryTask(pl.LightningModule):
         loss = terms["loss"]
         if not torch.isfinite(loss):
             raise NonFiniteLossError(
-                f"non-finite training loss ({float(loss)}) at global step {self.global_step}, epoch "
+                f"non-finite training loss ({float(loss.detach())}) at global step {self.global_step}, epoch "
                 f"{self.current_epoch}, batch {batch_idx}; components "
-                f"{ {k: float(v) for k, v in terms.items()} }. Lower the learning rate or enable "
+                f"{ {k: float(v.detach()) for k, v in terms.items()} }. Lower the learning rate or enable "
                 "gradient clipping (trainer.gradient_clip_val).")
         self.log_dict({f"train/{k}": v for k, v in terms.items() if k != "loss"}, batch_size=batch.batch_size,
                       on_step=True, on_epoch=True)

@@ -51,3 +51,12 @@ def test_wsade_weights_by_class_and_mse(synthetic_batch):
     assert out["l0"] == 0  # class "other" carries no weight in WSADE
     out = TrajectoryLoss(l0="mse", learnable_weights=False)(pred, synthetic_batch)
     assert out["l0"] > 0
+
+
+def test_every_learnable_weight_gets_a_gradient_even_without_scales(synthetic_batch):
+    # DDP fails on parameters that receive no gradient; a host without scales must not leave λ_1 out
+    pred = prediction_for(synthetic_batch)
+    pred.scales = None
+    loss_fn = TrajectoryLoss()
+    loss_fn(pred, synthetic_batch)["loss"].backward()
+    assert loss_fn.log_vars.grad is not None and loss_fn.log_vars.grad.shape == (2,)
