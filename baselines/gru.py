@@ -42,6 +42,7 @@ class GRUPredictor(nn.Module):
         super().__init__()
         d = hidden_dim
         self.future_steps, self.num_modes, self.hidden_dim = future_steps, num_modes, hidden_dim
+        self.context_dim = hidden_dim
         self.use_neighbours, self.use_map, self.input_scale = use_neighbours, use_map, input_scale
         self.agent_in = nn.Linear(agent_features + 1, d)
         self.target_gru = nn.GRU(d, d, batch_first=True)

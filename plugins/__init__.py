@@ -1,9 +1,10 @@
-"""Causal plug-in modules, installed as ``causaltraj.plugins``.
+"""Causal plug-in modules, installed as ``causaltraj.plugins``: the host protocol, the diffusion
+backdoor, counterfactual strategies and :class:`CausalWrapper` (also ``from causaltraj import CausalWrapper``)."""
 
-The host protocol lives here; ``CausalWrapper`` and ``DiffusionBackdoor`` arrive with the plug-in
-issue and are re-exported as ``from causaltraj import CausalWrapper``.
-"""
-
+from causaltraj.plugins.counterfactual import COUNTERFACTUALS, CounterfactualHistory
+from causaltraj.plugins.diffusion import DiffusionBackdoor, NoiseSchedule, TokenDenoiser
 from causaltraj.plugins.host import CausalHost, SceneTokens
+from causaltraj.plugins.wrapper import CausalWrapper
 
-__all__ = ["CausalHost", "SceneTokens"]
+__all__ = ["COUNTERFACTUALS", "CausalHost", "CausalWrapper", "CounterfactualHistory", "DiffusionBackdoor",
+           "NoiseSchedule", "SceneTokens", "TokenDenoiser"]

@@ -18,6 +18,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import torch
 from torch import Tensor
 
 from causaltraj.data.batch import Prediction, SceneBatch
@@ -31,6 +32,8 @@ class SceneTokens:
     * ``neighbours``: ``B × N_a × D`` (T^h), ``neighbour_mask``: ``B × N_a`` bool
     * ``map``: ``B × N_m × D`` (S^h) or ``None`` when the dataset has no map; ``map_mask``: ``B × N_m``
     * ``bev``: ``B × N_b × D`` (B^h) or ``None``; ``bev_mask``: ``B × N_b``
+    * ``extras``: host-specific tensors with a leading batch axis, passed from encode to fuse
+      (e.g. CS-LSTM's neighbour grid cells)
     """
 
     target: Tensor
@@ -40,9 +43,33 @@ class SceneTokens:
     map_mask: Tensor | None = None
     bev: Tensor | None = None
     bev_mask: Tensor | None = None
+    extras: dict[str, Tensor] = dataclasses.field(default_factory=dict)
 
     def replace(self, **changes) -> SceneTokens:
         return dataclasses.replace(self, **changes)
+
+    def repeat(self, n: int) -> SceneTokens:
+        """Stack ``n`` copies along the batch axis (copy-major: row ``i·B + b`` is copy i of sample
+        b), the layout in which strata and the counterfactual are fused in one pass. ``extras`` are
+        host-specific tensors with a leading batch axis, repeated alike."""
+        if n == 1:
+            return self
+
+        def rep(t: Tensor | None) -> Tensor | None:
+            return None if t is None else t.repeat(n, *([1] * (t.dim() - 1)))
+
+        return SceneTokens(**{f.name: rep(getattr(self, f.name)) for f in dataclasses.fields(self)
+                              if f.name != "extras"}, extras={k: rep(v) for k, v in self.extras.items()})
+
+    @staticmethod
+    def concatenate(parts: list[SceneTokens]) -> SceneTokens:
+        """Concatenate token sets along the batch axis (``None`` stays ``None``)."""
+        def cat(ts: list[Tensor | None]) -> Tensor | None:
+            return None if ts[0] is None else torch.cat(ts, 0)  # type: ignore[arg-type]
+
+        return SceneTokens(**{f.name: cat([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(SceneTokens)
+                              if f.name != "extras"},
+                           extras={k: torch.cat([p.extras[k] for p in parts], 0) for k in parts[0].extras})
 
 
 @runtime_checkable
@@ -50,6 +77,7 @@ class CausalHost(Protocol):
     """What ``CausalWrapper`` needs from a host predictor."""
 
     num_modes: int
+    context_dim: int
 
     def encode(self, batch: SceneBatch) -> SceneTokens: ...
 

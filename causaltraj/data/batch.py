@@ -116,6 +116,8 @@ class TrajectorySample:
     * ``origin``: ``2`` global position of the target at its last observed step (m);
       ``heading``: scalar, global heading (rad) of the target frame.
     * ``agent_type``, ``lateral_maneuver``, ``longitudinal_maneuver``, ``domain``: ints, ``-1`` = unknown.
+    * ``neighbour_grid``: ``N_a`` long, optional: cell of each neighbour in a dataset-defined grid
+      (CS-LSTM's 13 × 3 lane grid on highway data, index lane·13 + cell, ``-1`` = outside).
     * ``sample_id``: a human-readable id (file and line, scene index) used in every error message.
     """
 
@@ -136,6 +138,7 @@ class TrajectorySample:
     lateral_maneuver: int = -1
     longitudinal_maneuver: int = -1
     domain: int = 0
+    neighbour_grid: Tensor | None = None
 
     def validate(self, require_future: bool = False) -> None:
         """Check shapes and finiteness; raise :class:`BatchValidationError` naming the sample and field."""
@@ -157,6 +160,8 @@ class TrajectorySample:
         if tuple(self.origin.shape) != (2,) or self.heading.numel() != 1:
             fail(f"origin must have shape (2,) and heading one value, got {tuple(self.origin.shape)} and "
                  f"{tuple(self.heading.shape)}")
+        if self.neighbour_grid is not None:
+            _expect(fail, "neighbour_grid", self.neighbour_grid, nh.shape[:1])
         if not bool(self.target_history_mask.any()):
             fail("target_history_mask has no valid step: the target is never observed")
         if self.map_polylines is not None:
@@ -207,6 +212,7 @@ class SceneBatch:
     * ``future`` ``B × T_f × 2`` or ``None``, ``future_mask`` ``B × T_f``
     * ``agent_type``, ``lateral_maneuver``, ``longitudinal_maneuver``, ``domain``: ``B`` long
     * ``origin`` ``B × 2``, ``heading`` ``B``: the transform back to the global frame
+    * ``neighbour_grid`` ``B × N_a`` long or ``None``: dataset-defined grid cell per neighbour (−1 = none)
     * ``sample_ids``: B strings
     """
 
@@ -229,6 +235,7 @@ class SceneBatch:
     bev: Tensor | None = None
     future: Tensor | None = None
     future_mask: Tensor | None = None
+    neighbour_grid: Tensor | None = None
 
     @property
     def batch_size(self) -> int:
@@ -265,6 +272,8 @@ class Prediction:
     * ``scales``: ``B × K × T_f × 2`` positive per-step scale parameters (m) for the NLL, or ``None``
     * ``mode_logits``: ``B × K`` unnormalised log-probabilities of the modes
     * ``lateral_logits``: ``B × 3`` and ``longitudinal_logits``: ``B × L`` maneuver logits, optional
+    * ``auxiliary_losses``: scalar losses a predictor adds to the objective in training (e.g. the
+      backdoor's L_back); the task adds them to the loss and logs them under their names
     """
 
     trajectories: Tensor
@@ -272,6 +281,7 @@ class Prediction:
     scales: Tensor | None = None
     lateral_logits: Tensor | None = None
     longitudinal_logits: Tensor | None = None
+    auxiliary_losses: dict[str, Tensor] = field(default_factory=dict)
 
     @property
     def probs(self) -> Tensor:
@@ -311,13 +321,14 @@ def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = 
             raise BatchValidationError(
                 f"sample {s.sample_id!r}: target_history shape {tuple(s.target_history.shape)} differs "
                 f"from {tuple(first.target_history.shape)} of sample {first.sample_id!r}")
-        for name in ("map_polylines", "bev", "future"):
+        for name in ("map_polylines", "bev", "future", "neighbour_grid"):
             a, b = getattr(first, name), getattr(s, name)
             if (a is None) != (b is None):
                 raise BatchValidationError(
                     f"sample {s.sample_id!r}: {name} is {'absent' if b is None else 'present'} but "
                     f"{'present' if b is None else 'absent'} in sample {first.sample_id!r}")
-            if a is not None and (a.shape[-1:] != b.shape[-1:] or (name != "map_polylines" and a.shape != b.shape)):
+            if a is not None and name != "neighbour_grid" and (
+                    a.shape[-1:] != b.shape[-1:] or (name != "map_polylines" and a.shape != b.shape)):
                 raise BatchValidationError(
                     f"sample {s.sample_id!r}: {name} shape {tuple(b.shape)} is incompatible with "
                     f"{tuple(a.shape)} of sample {first.sample_id!r}")
@@ -351,6 +362,8 @@ def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = 
         batch.map_mask = pl_mask.any(-1)
     if first.bev is not None:
         batch.bev = stack("bev").float()
+    if first.neighbour_grid is not None:
+        batch.neighbour_grid = _pad_stack([s.neighbour_grid.long() for s in samples], 1, -1)
     if first.future is not None:
         batch.future = stack("future").float()
         batch.future_mask = stack("future_mask").bool()

@@ -8,6 +8,8 @@
   shifted by its lower bound 2·log(2·scale_floor) so that it is ≥ 0; a constant shift leaves the
   gradients unchanged but keeps the learnable weighting well posed.
 * **L_man** = cross-entropy of lateral / longitudinal maneuver logits where labels exist (−1 = none).
+* Auxiliary losses a predictor attaches to its :class:`Prediction` (the backdoor's L_back) are added
+  as they are.
 
 λ_0 and λ_1 are learnable as homoscedastic-uncertainty weights, term·exp(−s) + s with s clamped to
 [−3, 3] (Kendall et al., 2018), when ``learnable_weights`` is true; otherwise fixed at 1.
@@ -92,6 +94,9 @@ class TrajectoryLoss(nn.Module):
         if man and self.maneuver_weight > 0:
             terms["maneuver"] = sum(man)
             total = total + self.maneuver_weight * terms["maneuver"]
+        for name, value in pred.auxiliary_losses.items():  # e.g. the backdoor's L_back
+            terms[name] = value
+            total = total + value
         out = {k: v.detach() for k, v in terms.items()}
         out["loss"] = total
         return out

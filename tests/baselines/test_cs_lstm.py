@@ -1,0 +1,54 @@
+import torch
+
+from causaltraj.baselines import CSLSTM
+
+
+def test_occupancy_grid_cells_match_a_hand_computation(synthetic_batch):
+    model = CSLSTM(future_steps=12)
+    batch = synthetic_batch
+    hist = batch.neighbour_history.clone()
+    hist[0, :, -1, :2] = 0.0
+    hist[0, 0, -1, :2] = torch.tensor([9.2, 3.7])  # 2 cells ahead, one lane to the left
+    hist[0, 1, -1, :2] = torch.tensor([-27.4, -3.6])  # the last cell behind, one lane right
+    hist[0, 2, -1, :2] = torch.tensor([40.0, 0.0])  # beyond ±90 ft
+    mask = batch.neighbour_mask.clone()
+    mask[0, :3] = True
+    nb_mask = batch.neighbour_history_mask.clone()
+    nb_mask[0, :3] = True
+    b = batch.replace(neighbour_history=hist, neighbour_mask=mask, neighbour_history_mask=nb_mask)
+    cells = model.grid_cells(b)
+    assert cells[0, 0] == 0 * 13 + 8 and cells[0, 1] == 2 * 13 + 0 and cells[0, 2] == -1
+    # a dataset-provided grid (highway readers) takes precedence
+    given = torch.full_like(cells, 5)
+    assert torch.equal(model.grid_cells(b.replace(neighbour_grid=given))[mask], given[mask])
+
+
+def test_social_pooling_scatter_equals_an_explicit_grid(synthetic_batch):
+    model = CSLSTM(future_steps=12)
+    tokens = model.encode(synthetic_batch)
+    context = model.fuse(tokens)
+    grid = torch.zeros(tokens.neighbours.shape[0], 64, 13, 3)
+    cells = tokens.extras["grid"]
+    for b in range(grid.shape[0]):
+        for n in range(cells.shape[1]):
+            if cells[b, n] >= 0:
+                lane, row = divmod(int(cells[b, n]), 13)
+                grid[b, :, row, lane] += tokens.neighbours[b, n]
+    soc = model.soc_maxpool(torch.nn.functional.leaky_relu(
+        model.conv_3x1(torch.nn.functional.leaky_relu(model.soc_conv(grid), 0.1)), 0.1)).flatten(1)
+    assert torch.allclose(context[:, :80], soc, atol=1e-5)
+
+
+def test_modes_are_maneuver_pairs_with_product_probabilities(synthetic_batch):
+    model = CSLSTM(future_steps=12, num_lateral=3, num_longitudinal=2)
+    pred = model(synthetic_batch)
+    assert pred.trajectories.shape == (16, 6, 12, 2) and context_size(model) == 112
+    p_lat, p_lon = pred.lateral_logits.softmax(-1), pred.longitudinal_logits.softmax(-1)
+    expected = (p_lat[:, :, None] * p_lon[:, None, :]).reshape(16, 6)
+    assert torch.allclose(pred.probs, expected, atol=1e-6)
+    best = pred.probs.argmax(-1)  # CS-LSTM's predicted-maneuver trajectory
+    assert torch.equal(best // 2, p_lat.argmax(-1)) and torch.equal(best % 2, p_lon.argmax(-1))
+
+
+def context_size(model):
+    return model.context_dim
