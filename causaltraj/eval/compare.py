@@ -1,0 +1,187 @@
+"""``causaltraj compare``: train (or load) several configs on one dataset with the same seed and budget,
+evaluate each on chosen test splits, and write a markdown table and a CSV.
+
+Columns: every test metric, trainable parameters, latency per scene (batch 1, median of repeated
+forward passes, measured in this one process so the models are comparable), and for each wrapped
+config ``X_causal.yaml`` the relative change against its host ``X.yaml`` when both are in the list.
+A run that fails is reported in the table with its error, never dropped.
+
+Example::
+
+    causaltraj compare --configs configs/synthetic/gru.yaml configs/synthetic/gru_causal.yaml \\
+        --splits iid shifted --max-epochs 8 --out runs/compare/synthetic
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import statistics
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+
+@dataclass
+class RunResult:
+    name: str
+    config: str
+    split: str
+    metrics: dict[str, float] = field(default_factory=dict)
+    params: int | None = None
+    latency_ms: float | None = None
+    fit_seconds: float | None = None
+    error: str | None = None
+
+
+def _build(config: str, seed: int, overrides: list[str]):
+    from causaltraj.cli import CausalTrajCLI
+    from causaltraj.data.datamodule import TrajectoryDataModule
+    from causaltraj.tasks.trajectory import TrajectoryTask
+
+    args = ["--config", config, "--seed_everything", str(seed), *overrides]
+    return CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True,
+                         subclass_mode_data=True, run=False, args=args, save_config_callback=None,
+                         auto_configure_optimizers=False)
+
+
+def _latency_ms(model: torch.nn.Module, datamodule, repeats: int) -> float:
+    """Median wall time of one forward pass on one scene (ms), over ``repeats`` test scenes."""
+    from causaltraj.data.batch import collate_samples
+
+    dataset = datamodule.datasets["test"]
+    model.eval()
+    times = []
+    with torch.no_grad():
+        for i in range(min(repeats + 3, len(dataset))):
+            batch = collate_samples([dataset[i]])
+            start = time.perf_counter()
+            model(batch)
+            if i >= 3:  # the first calls warm up allocators and kernels
+                times.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(times)
+
+
+def run_config(config: str, splits: list[str], split_arg: str, seed: int, overrides: list[str],
+               ckpt: str | None, latency_repeats: int, out_dir: Path) -> list[RunResult]:
+    name = Path(config).stem
+    results = [RunResult(name, config, s) for s in splits]
+    try:
+        cli = _build(config, seed, overrides)
+        task, dm, trainer = cli.model, cli.datamodule, cli.trainer
+        for cb in trainer.checkpoint_callbacks:  # never overwrite the config's own run directory
+            cb.dirpath = str(out_dir / name / "checkpoints")
+        start = time.perf_counter()
+        if ckpt is None:
+            trainer.fit(task, datamodule=dm)
+            cb = trainer.checkpoint_callback
+            ckpt = getattr(cb, "best_model_path", None) or None
+        fit_seconds = time.perf_counter() - start
+        params = sum(p.numel() for p in task.model.parameters() if p.requires_grad)
+        for r in results:
+            setattr(dm, split_arg, r.split)
+            dm.datasets.pop("test", None)  # rebuilt for the new split
+            out = trainer.test(task, datamodule=dm, ckpt_path=ckpt, verbose=False)[0]
+            r.metrics = {k.removeprefix("test/"): float(v) for k, v in out.items() if k != "test/loss"}
+            r.params, r.fit_seconds = params, fit_seconds
+            r.latency_ms = _latency_ms(task.model, dm, latency_repeats)
+    except Exception as exc:  # a failed run is a row of the table, not a crash of the comparison
+        message = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+        traceback.print_exc()
+        for r in results:
+            r.error = message
+    return results
+
+
+def _relative(results: list[RunResult]) -> dict[tuple[str, str], dict[str, float]]:
+    """For ``X_causal`` rows: (value − host value) / host value per metric, host ``X`` of the same split."""
+    by_key = {(r.name, r.split): r for r in results if r.error is None}
+    rel = {}
+    for (name, split), r in by_key.items():
+        host = by_key.get((name.removesuffix("_causal"), split)) if name.endswith("_causal") else None
+        if host is not None:
+            rel[(name, split)] = {k: (v - host.metrics[k]) / host.metrics[k] for k, v in r.metrics.items()
+                                  if host.metrics.get(k)}
+    return rel
+
+
+def _fmt(v: float | None, digits: int = 3) -> str:
+    return "—" if v is None else f"{v:.{digits}f}"
+
+
+def write_tables(results: list[RunResult], out_dir: Path, primary: str) -> tuple[Path, Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metric_names = sorted({k for r in results for k in r.metrics})
+    rel = _relative(results)
+    header = ["model", "split", *metric_names, "params", "latency_ms", "fit_s", f"Δ{primary} vs host", "error"]
+    rows = []
+    for r in results:
+        change = rel.get((r.name, r.split), {}).get(primary)
+        rows.append([r.name, r.split, *[_fmt(r.metrics.get(m)) for m in metric_names],
+                     "—" if r.params is None else f"{r.params:,}", _fmt(r.latency_ms, 2), _fmt(r.fit_seconds, 0),
+                     "—" if change is None else f"{100 * change:+.1f} %", r.error or ""])
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(row) + " |" for row in rows]
+    splits = list(dict.fromkeys(r.split for r in results))
+    if len(splits) >= 2:  # the generalisation gap per model on the primary metric
+        md += ["", f"| model | {primary} {splits[0]} | {primary} {splits[-1]} | gap |", "|---|---|---|---|"]
+        for name in dict.fromkeys(r.name for r in results):
+            a = next((r for r in results if r.name == name and r.split == splits[0]), None)
+            b = next((r for r in results if r.name == name and r.split == splits[-1]), None)
+            if a and b and primary in a.metrics and primary in b.metrics:
+                gap = b.metrics[primary] / a.metrics[primary] - 1
+                md.append(f"| {name} | {a.metrics[primary]:.3f} | {b.metrics[primary]:.3f} | {100 * gap:+.1f} % |")
+    md_path, csv_path = out_dir / "compare.md", out_dir / "compare.csv"
+    _atomic_write(md_path, "\n".join(md) + "\n")
+    fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".csv.tmp")
+    with os.fdopen(fd, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["model", "split", *metric_names, "params", "latency_ms", "fit_s", f"rel_{primary}", "error"])
+        for r in results:
+            change = rel.get((r.name, r.split), {}).get(primary)
+            writer.writerow([r.name, r.split, *[r.metrics.get(m, "") for m in metric_names], r.params or "",
+                             r.latency_ms or "", r.fit_seconds or "", "" if change is None else change, r.error or ""])
+    os.replace(tmp, csv_path)
+    return md_path, csv_path
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="causaltraj compare", description=__doc__.split("\n")[0])
+    parser.add_argument("--configs", nargs="+", required=True, help="YAML configs to compare")
+    parser.add_argument("--splits", nargs="+", default=["iid"], help="values of the datamodule's split argument")
+    parser.add_argument("--split-arg", default="test_split", help="datamodule attribute that selects the test split")
+    parser.add_argument("--ckpts", nargs="*", default=None, help="evaluate these checkpoints instead of training")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-epochs", type=int, default=None, help="same training budget for every config")
+    parser.add_argument("--primary", default="minADE_5", help="metric for the relative change and the gap")
+    parser.add_argument("--latency-repeats", type=int, default=30)
+    parser.add_argument("--out", default="runs/compare")
+    parser.add_argument("overrides", nargs="*", help="extra CLI overrides for every config, after --")
+    args = parser.parse_args(argv)
+    if args.ckpts is not None and len(args.ckpts) != len(args.configs):
+        parser.error("--ckpts needs one checkpoint per config")
+    overrides = list(args.overrides)
+    if args.max_epochs is not None:
+        overrides += ["--trainer.max_epochs", str(args.max_epochs)]
+    results: list[RunResult] = []
+    for i, config in enumerate(args.configs):
+        print(f"[compare] {i + 1}/{len(args.configs)}: {config}", flush=True)
+        ckpt = args.ckpts[i] if args.ckpts else None
+        results += run_config(config, args.splits, args.split_arg, args.seed, overrides, ckpt, args.latency_repeats,
+                              Path(args.out))
+    md_path, csv_path = write_tables(results, Path(args.out), args.primary)
+    print(md_path.read_text())
+    print(f"[compare] wrote {md_path} and {csv_path}")
+    return 1 if all(r.error for r in results) else 0

@@ -1,0 +1,36 @@
+import csv
+from pathlib import Path
+
+from causaltraj.cli import main
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+TINY = ["--", "--data.num_train", "64", "--data.num_val", "32", "--data.num_test", "32",
+        "--trainer.limit_train_batches", "2", "--trainer.enable_progress_bar", "false"]
+
+
+def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    broken = tmp_path / "broken.yaml"
+    broken.write_text((CONFIGS / "gru.yaml").read_text().replace("hidden_dim: 64", "hidden_dim: -3"))
+    code = main(["compare", "--configs", str(CONFIGS / "gru.yaml"), str(CONFIGS / "gru_causal.yaml"), str(broken),
+                 "--splits", "iid", "shifted", "--max-epochs", "1", "--latency-repeats", "3",
+                 "--out", str(tmp_path / "cmp"), *TINY])
+    assert code == 0
+    assert (tmp_path / "cmp" / "gru_causal" / "checkpoints" / "best.ckpt").is_file()
+    assert not (tmp_path / "runs" / "synthetic" / "gru" / "checkpoints").exists()
+    rows = list(csv.DictReader((tmp_path / "cmp" / "compare.csv").open()))
+    assert [(r["model"], r["split"]) for r in rows] == [
+        ("gru", "iid"), ("gru", "shifted"), ("gru_causal", "iid"), ("gru_causal", "shifted"),
+        ("broken", "iid"), ("broken", "shifted")]
+    ok = {(r["model"], r["split"]): r for r in rows}
+    for key in [("gru", "iid"), ("gru_causal", "shifted")]:
+        assert float(ok[key]["minADE_5"]) > 0 and int(ok[key]["params"]) > 0 and float(ok[key]["latency_ms"]) > 0
+    # the wrapped model's relative change is against its host on the same split
+    host, wrapped = float(ok[("gru", "iid")]["minADE_5"]), float(ok[("gru_causal", "iid")]["minADE_5"])
+    assert abs(float(ok[("gru_causal", "iid")]["rel_minADE_5"]) - (wrapped - host) / host) < 1e-6
+    assert ok[("gru", "iid")]["rel_minADE_5"] == ""
+    assert ok[("broken", "iid")]["error"] and ok[("broken", "iid")]["minADE_5"] == ""
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    assert "| gru_causal | iid |" in md and "broken" in md and "gap" in md
+    # the iid and shifted test sets differ, so the metrics do too
+    assert ok[("gru", "iid")]["minADE_5"] != ok[("gru", "shifted")]["minADE_5"]
