@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -13,8 +14,26 @@ CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").rglob("*.yaml
 SMALL_SYNTHETIC = ["--data.num_train", "96", "--data.num_val", "48", "--data.num_test", "48"]
 
 
+SHARED_DATA = Path(os.environ.get("CAUSALTRAJ_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+#: real-data datamodules: the shared-data subfolder they need and their data-root overrides (absolute,
+#: since the test runs in a temporary directory)
+REAL_DATA = {
+    "ApolloScapeDataModule": ("apolloscape", lambda d: [
+        "--data.root", str(d / "apolloscape" / "prediction_train"),
+        "--data.predict_file", str(d / "apolloscape" / "prediction_test" / "prediction_test.txt")]),
+    "EthUcyDataModule": ("ethucy", lambda d: ["--data.root", str(d / "ethucy")]),
+}
+
+
 def shrink(config: Path) -> list[str]:
     data = yaml.safe_load(config.read_text())["data"]
+    name = data["class_path"].rsplit(".", 1)[-1]
+    if name in REAL_DATA:
+        folder, overrides = REAL_DATA[name]
+        if not (SHARED_DATA / folder).is_dir():
+            pytest.skip(f"{config.name}: shared {folder} data not found at {SHARED_DATA / folder} "
+                        "(set CAUSALTRAJ_SHARED_DATA)")
+        return overrides(SHARED_DATA)
     return SMALL_SYNTHETIC if data["class_path"].endswith("SyntheticDataModule") else []
 
 

@@ -1,0 +1,63 @@
+"""ApolloScape challenge submission writer (a Lightning ``BasePredictionWriter``).
+
+Configured in YAML under ``trainer.callbacks``; active only in ``causaltraj predict``. For every
+predicted object it writes one line per future frame, ``frame_id object_id object_type x y``
+(world frame, metres), the frames being the last observed frame + 1 … + T_f, the most probable mode,
+lines sorted by frame then object — the layout ``evaluation.py`` of the challenge reads (it walks the
+result frames in file order, six per sequence). The file is written to a temporary name in the same
+folder and renamed when prediction ends, so it is never half-written.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from lightning.pytorch import LightningModule, Trainer
+from lightning.pytorch.callbacks import BasePredictionWriter
+from lightning.pytorch.utilities import rank_zero_info
+
+from causaltraj.data.apolloscape import parse_sample_id
+
+
+class ApolloScapeSubmissionWriter(BasePredictionWriter):
+    """Args:
+        output_path: the submission text file to write.
+        decimals: digits after the decimal point of x and y.
+    """
+
+    def __init__(self, output_path: str = "runs/apolloscape/submission.txt", decimals: int = 3) -> None:
+        super().__init__(write_interval="batch")
+        self.output_path, self.decimals = Path(output_path), decimals
+        self._rows: list[tuple[int, int, int, float, float]] = []
+
+    def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        self._rows = []
+
+    def write_on_batch_end(self, trainer: Trainer, pl_module: LightningModule, prediction: Any,
+                           batch_indices: Any, batch: Any, batch_idx: int, dataloader_idx: int) -> None:
+        traj = prediction["trajectories_global"]  # B × K × T × 2
+        best = prediction["probs"].argmax(-1)
+        xy = traj[torch.arange(traj.shape[0], device=traj.device), best].detach().cpu().double()  # B × T × 2
+        for sid, path in zip(prediction["sample_ids"], xy.tolist()):
+            meta = parse_sample_id(sid)
+            for step, (x, y) in enumerate(path, 1):
+                self._rows.append((meta["frame"] + step, meta["object"], meta["type"], x, y))
+
+    def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
+        rows = sorted(self._rows, key=lambda r: (r[0], r[1]))
+        if not rows:
+            raise RuntimeError("ApolloScapeSubmissionWriter: no prediction was made; nothing to write")
+        self.output_path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.output_path.parent, suffix=".txt.tmp")
+        d = self.decimals
+        with os.fdopen(fd, "w") as fh:
+            fh.writelines(f"{f} {o} {t} {x:.{d}f} {y:.{d}f}\n" for f, o, t, x, y in rows)
+        os.replace(tmp, self.output_path)
+        rank_zero_info(f"ApolloScape submission: {len(rows)} lines for {len({r[1] for r in rows})} objects"
+                       f" written to {self.output_path}")
