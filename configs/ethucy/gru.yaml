@@ -1,0 +1,53 @@
+# Multimodal GRU (20 modes, best-of-20) on ETH/UCY, leave one scene out; train on the other scenes'
+# train/ files, select the checkpoint on their val/ files, test on the held-out scene.
+#   causaltraj fit  --config configs/ethucy/gru.yaml --data.scene eth
+#   causaltraj test --config configs/ethucy/gru.yaml --data.scene eth --ckpt_path runs/ethucy/gru/checkpoints/best.ckpt
+# (add --trainer.default_root_dir / checkpoint dirpath per scene when training several scenes)
+seed_everything: 0
+model:
+  class_path: causaltraj.tasks.TrajectoryTask
+  init_args:
+    model:
+      class_path: causaltraj.baselines.GRUPredictor
+      init_args:
+        future_steps: 12
+        num_modes: 20
+        hidden_dim: 64
+        agent_features: 6
+        use_map: false
+    eval_modes: [1, 20]
+    optimizer:
+      class_path: torch.optim.AdamW
+      init_args: {lr: 0.002, weight_decay: 0.0001}
+    lr_scheduler:
+      class_path: torch.optim.lr_scheduler.StepLR
+      init_args: {step_size: 4, gamma: 0.5}
+data:
+  class_path: causaltraj.data.ethucy.EthUcyDataModule
+  init_args:
+    root: ../shared/data/ethucy
+    scene: eth
+    history_steps: 8
+    future_steps: 12
+    frame_step: 10
+    window_stride: 1
+    batch_size: 128
+trainer:
+  max_epochs: 10
+  accelerator: auto
+  devices: 1
+  gradient_clip_val: 5.0
+  default_root_dir: runs/ethucy/gru
+  log_every_n_steps: 20
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args: {save_dir: runs/ethucy/gru, name: logs}
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: runs/ethucy/gru/checkpoints
+        filename: best
+        monitor: val/minADE_20
+        mode: min
+        save_last: true
+        enable_version_counter: false
