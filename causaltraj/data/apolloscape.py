@@ -253,6 +253,18 @@ def _rotate(xy: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor) -> to
     return torch.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
 
 
+def nearest_rows(local_xy: torch.Tensor, mask: torch.Tensor, k: int | None) -> torch.Tensor:
+    """Indices (into rows 1..) of the ``k`` neighbours nearest to the origin at their last observed
+    step, nearest first; all of them, in their original order, when ``k`` is None or not smaller."""
+    n = local_xy.shape[0] - 1
+    if k is None or n <= k:
+        return torch.arange(1, n + 1)
+    steps = torch.arange(mask.shape[1])
+    last = (mask[1:].long() * (steps + 1)).argmax(1)  # last valid step of each neighbour
+    dist = local_xy[1:].gather(1, last[:, None, None].expand(-1, 1, 2)).squeeze(1).norm(dim=-1)
+    return dist.topk(k, largest=False).indices + 1
+
+
 class ApolloScapeDataset(Dataset):
     """Windows of ApolloScape sequences as :class:`TrajectorySample` (built lazily per item).
 
@@ -263,17 +275,20 @@ class ApolloScapeDataset(Dataset):
         with_future: give ground truth (``False``: prediction file, one window per sequence at its end).
         allow_truncated_future: keep windows whose future runs past the sequence end (masked).
         include_others_as_targets: make type-5 objects targets too (prediction only; never scored).
+        max_neighbours: keep only the nearest neighbours (distance to the target at the neighbour's
+            last observed step of the window); ``None`` keeps every observed object.
     """
 
     agent_features = APOLLO_AGENT_FEATURES
 
     def __init__(self, sequences: Sequence[ApolloScapeSequence], history_steps: int = 6, future_steps: int = 6,
                  window_stride: int = 1, with_future: bool = True, allow_truncated_future: bool = True,
-                 include_others_as_targets: bool = False) -> None:
+                 include_others_as_targets: bool = False, max_neighbours: int | None = None) -> None:
         if history_steps < 2 or future_steps < 1 or window_stride < 1:
             raise ValueError("history_steps must be >= 2, future_steps >= 1 and window_stride >= 1")
         self.sequences = list(sequences)
         self.h, self.t, self.with_future = history_steps, future_steps, with_future
+        self.max_neighbours = max_neighbours
         self._tensors = []
         index = []
         for k, seq in enumerate(self.sequences):
@@ -335,6 +350,9 @@ class ApolloScapeDataset(Dataset):
         else:
             heading = attrs[0, -1, 0].double()
         feats = self._features(xy, attrs, mask, origin, heading)
+        if self.max_neighbours is not None and len(rows) - 1 > self.max_neighbours:
+            keep = torch.cat([torch.tensor([0]), nearest_rows(feats[..., :2], mask, self.max_neighbours)])
+            rows, feats, mask = rows[keep], feats[keep], mask[keep]
         future = future_mask = None
         if self.with_future:
             future = _rotate(xy_all[o, last + 1:last + 1 + t], origin, heading).float()
@@ -366,6 +384,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         window_stride: frames between window starts for train/val/test (1 = every window).
         allow_truncated_future: keep windows whose future runs past the end of the file (masked
             steps) — the official rule masks any future frame without ground truth.
+        max_neighbours: keep the nearest this-many neighbours per sample (``None``: all observed objects).
         batch_size, num_workers, pin_memory: loader settings.
     """
 
@@ -384,6 +403,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         future_steps: int = 6,
         window_stride: int = 1,
         allow_truncated_future: bool = True,
+        max_neighbours: int | None = None,
         batch_size: int = 128,
         num_workers: int = 0,
         pin_memory: bool = False,
@@ -401,6 +421,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         self.predict_file = Path(predict_file)
         self.history_steps, self.future_steps = history_steps, future_steps
         self.window_stride, self.allow_truncated_future = window_stride, allow_truncated_future
+        self.max_neighbours = max_neighbours
 
     def split_files(self, split: Split) -> list[Path]:
         if split == "test" and self.test_root is not None:
@@ -428,13 +449,14 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         if split == "predict":
             seqs = read_prediction_sequences(self.predict_file, self.history_steps)
             ds = ApolloScapeDataset(seqs, self.history_steps, self.future_steps, with_future=False,
-                                    include_others_as_targets=True)
+                                    include_others_as_targets=True, max_neighbours=self.max_neighbours)
             what = f"{len(seqs)} sequences of {self.predict_file.name}"
         else:
             files = self.split_files(split)
             seqs = [read_sequence_file(p) for p in files]
             ds = ApolloScapeDataset(seqs, self.history_steps, self.future_steps, self.window_stride,
-                                    allow_truncated_future=self.allow_truncated_future)
+                                    allow_truncated_future=self.allow_truncated_future,
+                                    max_neighbours=self.max_neighbours)
             what = f"{len(files)} sequence files"
         rank_zero_info(f"apolloscape {split}: {len(ds)} samples from {what} in {time.perf_counter() - start:.1f} s")
         return ds

@@ -29,7 +29,7 @@ import torch
 from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import Dataset
 
-from causaltraj.data.apolloscape import read_table
+from causaltraj.data.apolloscape import nearest_rows, read_table
 from causaltraj.data.batch import AgentType, TrajectorySample, agent_features_from_positions
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 
@@ -103,14 +103,17 @@ class EthUcyDataset(Dataset):
         window_stride: start a window at every this-many-th frame (1 = every frame).
         with_future: give ground truth (``False`` mimics inference; windows are the same).
         domain: the ``domain`` id of every sample.
+        max_neighbours: keep only the nearest neighbours (at their last observed step); ``None`` = all.
     """
 
     def __init__(self, sequences: Sequence[EthUcySequence], history_steps: int = 8, future_steps: int = 12,
-                 window_stride: int = 1, with_future: bool = True, domain: int = 0) -> None:
+                 window_stride: int = 1, with_future: bool = True, domain: int = 0,
+                 max_neighbours: int | None = None) -> None:
         if history_steps < 2 or future_steps < 1 or window_stride < 1:
             raise ValueError("history_steps must be >= 2, future_steps >= 1 and window_stride >= 1")
         self.sequences = list(sequences)
         self.h, self.t, self.with_future, self.domain = history_steps, future_steps, with_future, domain
+        self.max_neighbours = max_neighbours
         self._tensors, index = [], []
         length = history_steps + future_steps
         for k, seq in enumerate(self.sequences):
@@ -142,6 +145,9 @@ class EthUcyDataset(Dataset):
         motion = xy[0, -1] - xy[0, 0]
         heading = torch.atan2(motion[1], motion[0]) if float(motion.norm()) >= MIN_MOTION else origin.new_zeros(())
         feats = agent_features_from_positions(_rotate(xy, origin, heading), mask, DT).float()
+        if self.max_neighbours is not None and len(rows) - 1 > self.max_neighbours:
+            keep = torch.cat([torch.tensor([0]), nearest_rows(feats[..., :2], mask, self.max_neighbours)])
+            rows, feats, mask = rows[keep], feats[keep], mask[keep]
         future = future_mask = None
         if self.with_future:
             future = _rotate(xy_all[p, s + h:s + h + t], origin, heading).float()
@@ -165,13 +171,15 @@ class EthUcyDataModule(TrajectoryDataModule):
         history_steps, future_steps: 8 / 12.
         frame_step: raw frame ids between two steps (10 at 2.5 Hz).
         window_stride: start a window at every this-many-th step for train/val/test (1 = all).
+        max_neighbours: keep the nearest this-many neighbours per sample (``None``: all).
         batch_size, num_workers, pin_memory: loader settings.
     """
 
     map_features = None
 
     def __init__(self, root: str = "../shared/data/ethucy", scene: str = "eth", history_steps: int = 8,
-                 future_steps: int = 12, frame_step: int = 10, window_stride: int = 1, batch_size: int = 128,
+                 future_steps: int = 12, frame_step: int = 10, window_stride: int = 1,
+                 max_neighbours: int | None = None, batch_size: int = 128,
                  num_workers: int = 0, pin_memory: bool = False) -> None:
         super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory)
         if scene not in SCENES:
@@ -179,7 +187,7 @@ class EthUcyDataModule(TrajectoryDataModule):
         self.save_hyperparameters()
         self.root, self.scene = Path(root), scene
         self.history_steps, self.future_steps = history_steps, future_steps
-        self.frame_step, self.window_stride = frame_step, window_stride
+        self.frame_step, self.window_stride, self.max_neighbours = frame_step, window_stride, max_neighbours
 
     def split_files(self, split: Split) -> list[Path]:
         folder = self.root / self.scene / ("test" if split == "predict" else split)
@@ -195,7 +203,7 @@ class EthUcyDataModule(TrajectoryDataModule):
         files = self.split_files(split)
         seqs = [read_ethucy_file(p, self.frame_step) for p in files]
         ds = EthUcyDataset(seqs, self.history_steps, self.future_steps, self.window_stride,
-                           with_future=split != "predict")
+                           with_future=split != "predict", max_neighbours=self.max_neighbours)
         rank_zero_info(f"ethucy {self.scene} {split}: {len(ds)} samples from {len(files)} files in "
                        f"{time.perf_counter() - start:.1f} s")
         return ds

@@ -25,6 +25,7 @@ data:
     history_steps: 6
     future_steps: 6
     window_stride: 1
+    max_neighbours: null
     allow_truncated_future: true
     batch_size: 512
 trainer:

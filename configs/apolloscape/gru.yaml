@@ -35,6 +35,7 @@ data:
     history_steps: 6
     future_steps: 6
     window_stride: 1
+    max_neighbours: 16
     allow_truncated_future: true
     batch_size: 128
 trainer:

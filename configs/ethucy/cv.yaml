@@ -19,6 +19,7 @@ data:
     future_steps: 12
     frame_step: 10
     window_stride: 1
+    max_neighbours: null
     batch_size: 512
 trainer:
   max_epochs: 1

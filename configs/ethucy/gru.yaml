@@ -31,6 +31,7 @@ data:
     future_steps: 12
     frame_step: 10
     window_stride: 1
+    max_neighbours: 16
     batch_size: 128
 trainer:
   max_epochs: 10

@@ -204,3 +204,12 @@ def test_real_files_read_and_window_counts():
     assert len(seqs) == 415
     pred = ApolloScapeDataset(seqs, with_future=False, include_others_as_targets=True)
     assert len(pred) == sum(int(sq.present[:, -1].sum()) for sq in seqs)
+
+
+def test_max_neighbours_keeps_the_nearest_at_their_last_observation(tmp_path):
+    ds = _fixture_dataset(tmp_path, max_neighbours=2)
+    a = next(ds[i] for i in range(len(ds)) if parse_sample_id(ds[i].sample_id)["object"] == 1)
+    # distances from A at (5, 0): B (0, 12.5) 13.5 m, F (-17, 5) at frame 3 22.6 m, C/D 25 m, E 67 m
+    assert a.neighbour_type.tolist() == [AgentType.PEDESTRIAN, AgentType.VEHICLE]
+    torch.testing.assert_close(a.neighbour_history[1, 3, :2], torch.tensor([-22.0, 5.0]))
+    assert a.neighbour_history_mask[1].tolist() == [True] * 4 + [False] * 2
