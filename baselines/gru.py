@@ -71,6 +71,10 @@ class GRUPredictor(nn.Module):
         _, h = gru(x)
         return h[-1].reshape(*lead, -1)
 
+    def encode_target(self, batch: SceneBatch) -> Tensor:
+        """X^h alone (``B × D``), for history-level counterfactuals."""
+        return self._encode_agents(batch.target_history, batch.target_history_mask, self.target_gru)
+
     def encode(self, batch: SceneBatch) -> SceneTokens:
         target = self._encode_agents(batch.target_history, batch.target_history_mask, self.target_gru)
         nb = self._encode_agents(batch.neighbour_history, batch.neighbour_history_mask, self.neighbour_gru)

@@ -22,6 +22,8 @@ import math
 import torch
 from torch import Tensor, nn
 
+from causaltraj.layers.attention import SelfAttentionBlock
+
 
 def linear_beta_schedule(num_steps: int, beta_start: float = 1e-4, beta_end: float = 0.02) -> Tensor:
     """DDPM's linear β schedule, rescaled so that short chains keep the same total noise."""
@@ -62,9 +64,8 @@ class TokenDenoiser(nn.Module):
         super().__init__()
         self.dim = dim
         self.time_mlp = nn.Sequential(nn.Linear(dim, dim), nn.SiLU(), nn.Linear(dim, dim))
-        layer = nn.TransformerEncoderLayer(dim, num_heads, dim_feedforward=2 * dim, batch_first=True,
-                                           dropout=0.0, norm_first=True)
-        self.encoder = nn.TransformerEncoder(layer, num_layers, enable_nested_tensor=False)
+        self.layers = nn.ModuleList(SelfAttentionBlock(dim, num_heads) for _ in range(num_layers))
+        self.norm = nn.LayerNorm(dim)
         self.out = nn.Linear(dim, dim)
 
     def forward(self, x: Tensor, j: Tensor, mask: Tensor) -> Tensor:
@@ -72,8 +73,9 @@ class TokenDenoiser(nn.Module):
         t = self.time_mlp(timestep_embedding(j, self.dim)).unsqueeze(1)
         h = torch.cat([t, x + t], 1)
         valid = torch.cat([torch.ones_like(mask[:, :1]), mask], 1)
-        h = self.encoder(h, src_key_padding_mask=~valid)
-        return self.out(h[:, 1:]) * mask.unsqueeze(-1)
+        for layer in self.layers:
+            h = layer(h, valid)
+        return self.out(self.norm(h[:, 1:])) * mask.unsqueeze(-1)
 
 
 class DiffusionBackdoor(nn.Module):

@@ -8,6 +8,8 @@ A host predictor exposes
 * ``decode(context, batch) -> Prediction``;
 
 and keeps ``forward(batch) = decode(fuse(encode(batch)), batch)`` so that it works unwrapped.
+Optionally it has ``encode_target(batch) -> Tensor`` (``B × D``, equal to ``encode(batch).target``),
+which history-level counterfactuals use instead of re-encoding the whole scene.
 ``CausalWrapper`` (the plug-in issue) intervenes between these steps: it stratifies ``tokens.map``
 with the diffusion backdoor and reruns ``fuse`` with the target token replaced by a counterfactual.
 """

@@ -38,11 +38,17 @@ class CausalWrapper(nn.Module):
         n_strata: n, the number of strata averaged (needs a backdoor when > 1).
         combine: ``subtract`` (Ỹ − Ỹ_c) or ``learned``.
         backdoor_weight: weight of L_back in the training objective.
+        stage: the paper's two-step learning strategy. ``joint`` (default for the plug-in): strata are
+            used and L_back trains the denoiser alongside. ``backdoor`` (step 1): the host is trained
+            on its own map tokens (no strata) while L_back trains the denoiser on those tokens, so the
+            step-1 spatial tokens come from the host encoder being warmed up. ``causal`` (step 2): the
+            backdoor is frozen (no gradient, no L_back) and every other part trains through the strata.
     """
 
     def __init__(self, host: nn.Module, backdoor: DiffusionBackdoor | None = None,
                  counterfactual: CounterfactualName | None = "zeros", n_strata: int = 1,
-                 combine: Literal["subtract", "learned"] = "subtract", backdoor_weight: float = 1.0) -> None:
+                 combine: Literal["subtract", "learned"] = "subtract", backdoor_weight: float = 1.0,
+                 stage: Literal["joint", "backdoor", "causal"] = "joint") -> None:
         super().__init__()
         if not isinstance(host, CausalHost):
             raise TypeError(f"{type(host).__name__} is not a causal host: it needs num_modes, context_dim, "
@@ -53,7 +59,11 @@ class CausalWrapper(nn.Module):
             raise ValueError(f"combine must be 'subtract' or 'learned', got {combine!r}")
         self.host, self.backdoor, self.n_strata = host, backdoor, n_strata
         self.counterfactual = None if counterfactual is None else CounterfactualHistory(counterfactual)
-        self.combine, self.backdoor_weight = combine, backdoor_weight
+        if stage not in ("joint", "backdoor", "causal"):
+            raise ValueError(f"stage must be 'joint', 'backdoor' or 'causal', got {stage!r}")
+        self.combine, self.backdoor_weight, self.stage = combine, backdoor_weight, stage
+        if backdoor is not None and stage == "causal":
+            backdoor.requires_grad_(False)
         self.combiner: nn.Module | None = None
         if combine == "learned":
             d = host.context_dim
@@ -69,9 +79,13 @@ class CausalWrapper(nn.Module):
     def context_dim(self) -> int:
         return self.host.context_dim
 
+    @property
+    def _strata_in_use(self) -> int:
+        return self.n_strata if self.backdoor is not None and self.stage != "backdoor" else 1
+
     def _stratified(self, tokens: SceneTokens, noise: Tensor | None) -> SceneTokens:
         """Tokens repeated n times along the batch, the map replaced by the strata."""
-        if self.backdoor is None:
+        if self.backdoor is None or self.stage == "backdoor":
             return tokens
         if tokens.map is None or tokens.map_mask is None:
             raise ValueError(f"backdoor adjustment needs map tokens, but {type(self.host).__name__}.encode "
@@ -83,20 +97,22 @@ class CausalWrapper(nn.Module):
         assert self.counterfactual is not None
         if not self.counterfactual.needs_reencoding:
             return self.counterfactual.token(tokens.target)
-        return self.host.encode(self.counterfactual.batch(batch)).target
+        cf_batch = self.counterfactual.batch(batch)
+        encode_target = getattr(self.host, "encode_target", None)  # optional: skips re-encoding the scene
+        return encode_target(cf_batch) if encode_target is not None else self.host.encode(cf_batch).target
 
     def contexts(self, batch: SceneBatch, noise: Tensor | None = None) -> tuple[Tensor, Tensor | None, SceneTokens]:
         """Factual context Ỹ (``B × D``), counterfactual context Ỹ_c (or ``None``), and the tokens."""
         tokens = self.host.encode(batch)
         b = tokens.target.shape[0]
         stratified = self._stratified(tokens, noise)
-        n = self.n_strata if self.backdoor is not None else 1
+        n = self._strata_in_use
         parts = [stratified]
         if self.counterfactual is not None:
             x_c = self._counterfactual_target(tokens, batch).repeat(n, 1)
             parts.append(stratified.replace(target=x_c))
         fused = self.host.fuse(parts[0] if len(parts) == 1 else SceneTokens.concatenate(parts))
-        fused = fused.reshape(len(parts), n, b, -1)
+        fused = fused.reshape(len(parts), n, b, *fused.shape[1:])  # contexts may be B × D or B × K × D
         # P(s_i) = 1/n; the mean over one stratum is skipped so that n = 1 is bit-exact
         means = fused[:, 0] if n == 1 else fused.mean(1)
         return means[0], (means[1] if len(parts) == 2 else None), tokens
@@ -112,7 +128,7 @@ class CausalWrapper(nn.Module):
             if self.combiner is not None:
                 context = context + self.combiner(torch.cat([factual, counterfactual], -1))
         pred = self.host.decode(context, batch)
-        if self.training and self.backdoor is not None and tokens.map is not None:
+        if self.training and self.backdoor is not None and self.stage != "causal" and tokens.map is not None:
             l_back = self.backdoor.loss(tokens.map.detach(), tokens.map_mask)
             pred.auxiliary_losses = {**pred.auxiliary_losses, "backdoor": self.backdoor_weight * l_back}
         return pred

@@ -98,12 +98,14 @@ def run_config(config: str, splits: list[str], split_arg: str, seed: int, overri
     return results
 
 
-def _relative(results: list[RunResult]) -> dict[tuple[str, str], dict[str, float]]:
-    """For ``X_causal`` rows: (value − host value) / host value per metric, host ``X`` of the same split."""
+def _relative(results: list[RunResult], pairs: dict[str, str]) -> dict[tuple[str, str], dict[str, float]]:
+    """For wrapped rows: (value − host value) / host value per metric, against the host of the same
+    split. Hosts: ``pairs[name]`` if given, else ``X`` for a config named ``X_causal``."""
     by_key = {(r.name, r.split): r for r in results if r.error is None}
     rel = {}
     for (name, split), r in by_key.items():
-        host = by_key.get((name.removesuffix("_causal"), split)) if name.endswith("_causal") else None
+        host_name = pairs.get(name, name.removesuffix("_causal") if name.endswith("_causal") else None)
+        host = by_key.get((host_name, split)) if host_name else None
         if host is not None:
             rel[(name, split)] = {k: (v - host.metrics[k]) / host.metrics[k] for k, v in r.metrics.items()
                                   if host.metrics.get(k)}
@@ -114,10 +116,11 @@ def _fmt(v: float | None, digits: int = 3) -> str:
     return "—" if v is None else f"{v:.{digits}f}"
 
 
-def write_tables(results: list[RunResult], out_dir: Path, primary: str) -> tuple[Path, Path]:
+def write_tables(results: list[RunResult], out_dir: Path, primary: str,
+                 pairs: dict[str, str] | None = None) -> tuple[Path, Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     metric_names = sorted({k for r in results for k in r.metrics})
-    rel = _relative(results)
+    rel = _relative(results, pairs or {})
     header = ["model", "split", *metric_names, "params", "latency_ms", "fit_s", f"Δ{primary} vs host", "error"]
     rows = []
     for r in results:
@@ -166,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-epochs", type=int, default=None, help="same training budget for every config")
     parser.add_argument("--primary", default="minADE_5", help="metric for the relative change and the gap")
+    parser.add_argument("--pair", nargs="*", default=[], metavar="WRAPPED=HOST",
+                        help="host of a wrapped config, by config name (default: X for X_causal)")
     parser.add_argument("--latency-repeats", type=int, default=30)
     parser.add_argument("--out", default="runs/compare")
     parser.add_argument("overrides", nargs="*", help="extra CLI overrides for every config, after --")
@@ -181,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
         ckpt = args.ckpts[i] if args.ckpts else None
         results += run_config(config, args.splits, args.split_arg, args.seed, overrides, ckpt, args.latency_repeats,
                               Path(args.out))
-    md_path, csv_path = write_tables(results, Path(args.out), args.primary)
+    pairs = dict(p.split("=", 1) for p in args.pair)
+    md_path, csv_path = write_tables(results, Path(args.out), args.primary, pairs)
     print(md_path.read_text())
     print(f"[compare] wrote {md_path} and {csv_path}")
     return 1 if all(r.error for r in results) else 0

@@ -45,6 +45,8 @@ class TrajectoryTask(pl.LightningModule):
         miss_threshold: miss-rate tolerance (m), 2 m as nuscenes-devkit.
         optimizer: optimizer factory (``class_path`` + ``init_args`` in configs).
         lr_scheduler: optional scheduler factory, stepped per epoch.
+        init_weights: a checkpoint whose model weights initialise this task (optimizer state and
+            epoch are not taken over) — step 2 of the two-step strategy starts from step 1's weights.
     """
 
     def __init__(
@@ -55,6 +57,7 @@ class TrajectoryTask(pl.LightningModule):
         miss_threshold: float = 2.0,
         optimizer: OptimizerCallable = _default_optimizer,
         lr_scheduler: LRSchedulerCallable | None = None,
+        init_weights: str | None = None,
     ) -> None:
         super().__init__()
         # Under LightningCLI the hparams are the parsed config (class paths, plain values), which lets
@@ -70,6 +73,20 @@ class TrajectoryTask(pl.LightningModule):
         metrics = self.configure_metrics()
         self.val_metrics = metrics.clone(prefix="val/")
         self.test_metrics = metrics.clone(prefix="test/")
+        if init_weights is not None:
+            self._load_weights(init_weights)
+
+    def _load_weights(self, path: str) -> None:
+        import os
+
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"init_weights: no checkpoint at {path!r}")
+        state = torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+        missing, unexpected = self.load_state_dict(state, strict=False)
+        bad = [k for k in missing if not k.startswith(("val_metrics", "test_metrics"))]
+        if bad or unexpected:
+            raise ValueError(f"init_weights {path!r} does not fit this model: missing {bad[:5]}, "
+                             f"unexpected {unexpected[:5]}")
 
     # ---- hooks for per-dataset tasks
     def configure_losses(self) -> TrajectoryLoss:

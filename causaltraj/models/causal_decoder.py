@@ -1,0 +1,37 @@
+"""Causal decoder: composite tokens → K trajectories, scales, mode and maneuver probabilities.
+
+The composite token Ỹ = MLP([Q^i, G^i]) is built in the host's fuse step (so that the wrapper can
+average it over strata and subtract its counterfactual twin); this module decodes Y = Ỹ − Ỹ_c with
+a GRU unrolled over the horizon, per mode.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from einops import rearrange, repeat
+from torch import Tensor, nn
+
+
+class CausalDecoder(nn.Module):
+    """``context`` B × K × D → trajectories B × K × T × 2 (m), scales, mode logits B × K, and
+    lateral / longitudinal maneuver logits (B × 3 each) from the mode-pooled context."""
+
+    def __init__(self, dim: int, future_steps: int, output_scale: float = 10.0) -> None:
+        super().__init__()
+        self.future_steps, self.output_scale = future_steps, output_scale
+        self.gru = nn.GRU(dim, dim, batch_first=True)
+        self.step = nn.Linear(dim, 4)
+        self.score = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, 1))
+        self.lateral = nn.Linear(dim, 3)
+        self.longitudinal = nn.Linear(dim, 3)
+
+    def forward(self, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        b, k, _ = context.shape
+        h0 = rearrange(context, "b k d -> 1 (b k) d").contiguous()
+        out, _ = self.gru(repeat(context, "b k d -> (b k) t d", t=self.future_steps), h0)
+        step = rearrange(self.step(out), "(b k) t c -> b k t c", b=b)
+        traj = torch.cumsum(step[..., :2], 2) * self.output_scale
+        scales = (F.softplus(step[..., 2:]) + 1e-3) * self.output_scale
+        pooled = context.amax(1)
+        return traj, scales, self.score(context).squeeze(-1), self.lateral(pooled), self.longitudinal(pooled)

@@ -1,0 +1,85 @@
+"""CausalTraj, the paper's full model: :class:`CausalTrajHost` inside :class:`CausalWrapper`.
+
+The causal parts are the plug-in classes users wrap around their own predictors — one implementation
+of each mechanism: the diffusion backdoor stratifies the spatial tokens, the counterfactual replaces
+the target's history by zeros (``zero_history``, the paper's wording) and reruns multi-view
+attention, progressive fusion and dual-scale fusion, and the decoder reads Ỹ − Ỹ_c.
+
+Objective (with :class:`causaltraj.tasks.TrajectoryLoss`): L = λ_int·L_int + λ_0·L0 + λ_1·L_NLL
+(+ L_back in the backdoor stages). L_int is the winner-takes-all distance between the progressive
+fusion's intended endpoints (every stage, factual pass) and the ground-truth final position;
+λ_int = ``intention_weight`` is fixed, λ_0 and λ_1 are learnable (see TrajectoryLoss). λ_traj of the
+paper is absorbed in λ_0, λ_1.
+
+Ablations (paper Table 7): A no BEV encoder; B single-stage anchor (T_rec = 1); C no dual-scale
+fusion; D no causal inference (no backdoor, no counterfactual, no dual-scale: the plain path);
+E the full model.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+from torch import Tensor
+
+from causaltraj.data.batch import AGENT_FEATURES, Prediction, SceneBatch
+from causaltraj.metrics.functional import last_valid_index
+from causaltraj.models.causaltraj_host import CausalTrajHost
+from causaltraj.plugins.counterfactual import CounterfactualName
+from causaltraj.plugins.diffusion import DiffusionBackdoor
+from causaltraj.plugins.wrapper import CausalWrapper
+
+Variant = Literal["A", "B", "C", "D", "E"]
+
+
+class CausalTraj(CausalWrapper):
+    """Args:
+        future_steps, num_modes, dim, agent_features, map_features, bev_channels: as CausalTrajHost
+            (``map_features=None`` / ``bev_channels=None`` for datasets without map / raster).
+        variant: ablation A–E (E = full).
+        n_strata: n. sample_steps, strength, diffusion_steps, denoiser_layers: of the DiffusionBackdoor.
+        counterfactual: strategy of the counterfactual pass.
+        progressive_stages: T_rec of the full model.
+        stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
+        intention_weight: λ_int.
+    """
+
+    def __init__(self, future_steps: int = 12, num_modes: int = 6, dim: int = 64,
+                 agent_features: int = len(AGENT_FEATURES), map_features: int | None = 8,
+                 bev_channels: int | None = 3, variant: Variant = "E", n_strata: int = 3,
+                 sample_steps: int = 2, strength: float = 0.5, diffusion_steps: int = 100,
+                 denoiser_layers: int = 1,
+                 counterfactual: CounterfactualName = "zero_history", progressive_stages: int = 2,
+                 stage: Literal["joint", "backdoor", "causal"] = "joint", intention_weight: float = 0.5) -> None:
+        if variant not in ("A", "B", "C", "D", "E"):
+            raise ValueError(f"variant must be one of A-E, got {variant!r}")
+        host = CausalTrajHost(
+            future_steps=future_steps, num_modes=num_modes, dim=dim, agent_features=agent_features,
+            map_features=map_features, bev_channels=None if variant == "A" else bev_channels,
+            progressive_stages=1 if variant == "B" else progressive_stages,
+            dual_scale=variant not in ("C", "D"))
+        causal = variant != "D"
+        backdoor = DiffusionBackdoor(dim, num_steps=diffusion_steps, sample_steps=sample_steps, strength=strength,
+                                     num_layers=denoiser_layers) \
+            if causal and map_features is not None else None
+        super().__init__(host, backdoor=backdoor, counterfactual=counterfactual if causal else None,
+                         n_strata=n_strata if backdoor is not None else 1, combine="subtract", stage=stage)
+        self.variant, self.intention_weight = variant, intention_weight
+
+    def forward(self, batch: SceneBatch, noise: Tensor | None = None) -> Prediction:
+        pred = super().forward(batch, noise)
+        if self.training and self.intention_weight > 0 and batch.future is not None:
+            endpoints = self.host.last_endpoints  # rows: [factual strata..., counterfactual strata...]
+            b = batch.batch_size
+            factual = endpoints[: endpoints.shape[0] // self._parts][:b]  # first stratum, factual pass
+            idx = last_valid_index(batch.future_mask)
+            goal = batch.future[torch.arange(b, device=idx.device), idx] / 10.0  # endpoints are in 10 m units
+            dist = (factual - goal[:, None, None, :]).norm(dim=-1)  # B × stages × K
+            l_int = dist.min(-1).values.mean()
+            pred.auxiliary_losses = {**pred.auxiliary_losses, "intention": self.intention_weight * l_int}
+        return pred
+
+    @property
+    def _parts(self) -> int:
+        return 2 if self.counterfactual is not None else 1

@@ -1,0 +1,109 @@
+"""The native CausalTraj model: component shapes, the causal identities, two-step training, overfitting."""
+
+import pytest
+import torch
+
+from causaltraj.data.batch import collate_samples
+from causaltraj.models import (
+    BEVEncoder,
+    CausalDecoder,
+    CausalTraj,
+    CrossModalProgressiveFusion,
+    DualScaleFusion,
+    SpatialEncoder,
+    TargetedMultiViewAttention,
+    TemporalEncoder,
+)
+from causaltraj.tasks import TrajectoryLoss
+
+
+def small(**kw):
+    torch.manual_seed(0)
+    return CausalTraj(dim=32, n_strata=kw.pop("n_strata", 2), **kw)
+
+
+def test_component_shapes(synthetic_batch):
+    b = synthetic_batch
+    s = SpatialEncoder(8, 32)(b.map_polylines, b.map_polylines_mask)
+    assert s.shape == (*b.map_mask.shape, 32) and s[~b.map_mask].abs().sum() == 0
+    x, t = TemporalEncoder(6, 32)(b.target_history, b.target_history_mask, b.neighbour_history,
+                                  b.neighbour_history_mask, b.neighbour_type)
+    assert x.shape == (16, 32) and t.shape == (*b.neighbour_mask.shape, 32)
+    bev = BEVEncoder(3, 32, grid=4)(b.bev)
+    assert bev.shape == (16, 16, 32)
+    x_attn = TargetedMultiViewAttention(32)(x, s, b.map_mask, bev, t, b.neighbour_mask)
+    assert x_attn.shape == (16, 32)
+    memory = torch.cat([s, t], 1)
+    q, ends = CrossModalProgressiveFusion(32, 6, stages=3)(x_attn, memory, torch.cat([b.map_mask, b.neighbour_mask], 1))
+    assert q.shape == (16, 6, 32) and ends.shape == (16, 3, 6, 2)
+    assert DualScaleFusion(32)(x_attn, t, b.neighbour_mask).shape == (16, 32)
+    traj, scales, logits, lat, lon = CausalDecoder(32, 12)(q)
+    assert traj.shape == (16, 6, 12, 2) and scales.min() > 0 and logits.shape == (16, 6) and lat.shape == (16, 3)
+
+
+def test_variant_d_is_exactly_the_plain_host_path(synthetic_batch):
+    model = small(variant="D").eval()
+    assert model.backdoor is None and model.counterfactual is None and model.host.dual_scale is None
+    with torch.no_grad():
+        a = model(synthetic_batch)
+        b = model.host.decode(model.host.fuse(model.host.encode(synthetic_batch)), synthetic_batch)
+    assert torch.equal(a.trajectories, b.trajectories)
+
+
+def test_strata_average_equals_the_explicit_mean_and_counterfactual_ignores_history(synthetic_batch):
+    model = small(n_strata=3).eval()
+    tokens = model.host.encode(synthetic_batch)
+    noise = torch.randn(3, *tokens.map.shape, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        factual, counterfactual, tokens = model.contexts(synthetic_batch, noise)
+        strata = model.backdoor.sample(tokens.map, tokens.map_mask, 3, noise)
+        explicit = torch.stack([model.host.fuse(tokens.replace(map=strata[i])) for i in range(3)]).mean(0)
+        other = synthetic_batch.replace(target_history=synthetic_batch.target_history.flip(1) * 2)
+        _, counterfactual_other, _ = model.contexts(other, noise)
+    assert factual.shape == (16, 6, 32) and torch.allclose(factual, explicit, atol=1e-5)
+    assert torch.allclose(counterfactual, counterfactual_other, atol=1e-6)
+
+
+def test_step_two_freezes_the_backdoor_and_trains_everything_else(synthetic_batch):
+    step1 = small(stage="backdoor").train()
+    pred = step1(synthetic_batch)
+    assert {"backdoor", "intention"} <= set(pred.auxiliary_losses)
+    step2 = small(stage="causal")
+    step2.load_state_dict(step1.state_dict())
+    before = {k: v.clone() for k, v in step2.backdoor.state_dict().items()}
+    step2.train()
+    opt = torch.optim.SGD([p for p in step2.parameters() if p.requires_grad], lr=0.1)
+    loss_fn = TrajectoryLoss()
+    pred = step2(synthetic_batch)
+    assert "backdoor" not in pred.auxiliary_losses
+    loss_fn(pred, synthetic_batch)["loss"].backward()
+    opt.step()
+    after = step2.backdoor.state_dict()
+    # parameters unchanged; the running token statistics are not updated in step 2 either
+    assert all(torch.equal(before[k], after[k]) for k in before)
+    no_grad = [n for n, p in step2.named_parameters() if p.requires_grad and (p.grad is None or p.grad.abs().sum() == 0)]
+    assert no_grad == [] and not any(p.requires_grad for p in step2.backdoor.parameters())
+
+
+def test_missing_modalities_are_clear_errors(synthetic_batch):
+    with pytest.raises(ValueError, match="no BEV raster"):
+        small()(synthetic_batch.replace(bev=None))
+    with pytest.raises(ValueError, match="map_features: null"):
+        small()(synthetic_batch.replace(map_polylines=None, map_polylines_mask=None, map_mask=None))
+    out = small(map_features=None, bev_channels=None)(synthetic_batch.replace(bev=None, map_polylines=None))
+    assert torch.isfinite(out.trajectories).all()
+
+
+def test_full_model_overfits_a_small_batch(synthetic_dataset):
+    batch = collate_samples([synthetic_dataset[i] for i in range(8)], require_future=True)
+    model = small().train()
+    loss_fn = TrajectoryLoss()
+    opt = torch.optim.Adam([*model.parameters(), *loss_fn.parameters()], lr=3e-3)
+    first = None
+    for _ in range(150):
+        out = loss_fn(model(batch), batch)
+        first = first if first is not None else out["l0"].item()
+        opt.zero_grad()
+        out["loss"].backward()
+        opt.step()
+    assert out["l0"].item() < 0.25 * first
