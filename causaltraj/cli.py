@@ -2,7 +2,7 @@
 
 ``causaltraj fit|validate|test|predict --config FILE`` is Lightning's own ``LightningCLI`` (subclass
 mode for model and data, so any task/predictor/datamodule is selected by ``class_path`` in YAML).
-Tool subcommands (``bench-data``, ``compare`` now; ``preprocess``, ``bench``, ``compare``, ``eval``, ``viz``,
+Tool subcommands (``bench-data``, ``compare``, ``bench`` now; ``preprocess``, ``bench``, ``compare``, ``eval``, ``viz``,
 ``export`` as they land) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
 adding one never touches the Lightning wiring: map a name to ``"module:function"``, where the
 function takes the remaining argv and returns an exit code.
@@ -28,6 +28,7 @@ from causaltraj.tasks.trajectory import TrajectoryTask
 TOOLS: dict[str, str] = {
     "bench-data": "causaltraj.eval.data_throughput:main",
     "compare": "causaltraj.eval.compare:main",
+    "bench": "causaltraj.eval.bench:main",
 }
 
 
