@@ -10,6 +10,9 @@ Example::
 
     causaltraj compare --configs configs/synthetic/gru.yaml configs/synthetic/gru_causal.yaml \\
         --splits iid shifted --max-epochs 8 --out runs/compare/synthetic
+
+A run is a config path, or ``NAME::CONFIG::OVERRIDE ...`` for a variant of a config under its own
+name, e.g. ``causaltraj_D::configs/synthetic/causaltraj.yaml::--model.init_args.model.init_args.variant=D``.
 """
 
 from __future__ import annotations
@@ -67,9 +70,20 @@ def _latency_ms(model: torch.nn.Module, datamodule, repeats: int) -> float:
     return statistics.median(times)
 
 
-def run_config(config: str, splits: list[str], split_arg: str, seed: int, overrides: list[str],
+def parse_run(spec: str) -> tuple[str, str, list[str]]:
+    """``CONFIG`` or ``NAME::CONFIG::OVERRIDE ...`` → (name, config, overrides)."""
+    if "::" not in spec:
+        return Path(spec).stem, spec, []
+    parts = spec.split("::")
+    if len(parts) != 3 or not parts[0] or not parts[1]:
+        raise ValueError(f"run spec {spec!r}: expected NAME::CONFIG::OVERRIDES")
+    return parts[0], parts[1], parts[2].split()
+
+
+def run_config(spec: str, splits: list[str], split_arg: str, seed: int, overrides: list[str],
                ckpt: str | None, latency_repeats: int, out_dir: Path) -> list[RunResult]:
-    name = Path(config).stem
+    name, config, own = parse_run(spec)
+    overrides = [*own, *overrides]
     results = [RunResult(name, config, s) for s in splits]
     try:
         cli = _build(config, seed, overrides)

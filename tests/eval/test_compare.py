@@ -13,6 +13,7 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
     broken = tmp_path / "broken.yaml"
     broken.write_text((CONFIGS / "gru.yaml").read_text().replace("hidden_dim: 64", "hidden_dim: -3"))
     code = main(["compare", "--configs", str(CONFIGS / "gru.yaml"), str(CONFIGS / "gru_causal.yaml"), str(broken),
+                 f"gru_k3::{CONFIGS / 'gru.yaml'}::--model.init_args.model.init_args.num_modes=3",
                  "--splits", "iid", "shifted", "--max-epochs", "1", "--latency-repeats", "3",
                  "--out", str(tmp_path / "cmp"), *TINY])
     assert code == 0
@@ -21,7 +22,7 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
     rows = list(csv.DictReader((tmp_path / "cmp" / "compare.csv").open()))
     assert [(r["model"], r["split"]) for r in rows] == [
         ("gru", "iid"), ("gru", "shifted"), ("gru_causal", "iid"), ("gru_causal", "shifted"),
-        ("broken", "iid"), ("broken", "shifted")]
+        ("broken", "iid"), ("broken", "shifted"), ("gru_k3", "iid"), ("gru_k3", "shifted")]
     ok = {(r["model"], r["split"]): r for r in rows}
     for key in [("gru", "iid"), ("gru_causal", "shifted")]:
         assert float(ok[key]["minADE_5"]) > 0 and int(ok[key]["params"]) > 0 and float(ok[key]["latency_ms"]) > 0
@@ -30,6 +31,7 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
     assert abs(float(ok[("gru_causal", "iid")]["rel_minADE_5"]) - (wrapped - host) / host) < 1e-6
     assert ok[("gru", "iid")]["rel_minADE_5"] == ""
     assert ok[("broken", "iid")]["error"] and ok[("broken", "iid")]["minADE_5"] == ""
+    assert "minADE_5" not in {k for k, v in ok[("gru_k3", "iid")].items() if v}  # 3 modes: no minADE_5
     md = (tmp_path / "cmp" / "compare.md").read_text()
     assert "| gru_causal | iid |" in md and "broken" in md and "gap" in md
     # the iid and shifted test sets differ, so the metrics do too
