@@ -12,11 +12,14 @@ from causaltraj.data.batch import (
     TrajectorySample,
     collate_samples,
 )
+from causaltraj.data.apolloscape import APOLLO_AGENT_FEATURES, ApolloScapeDataModule, ApolloScapeDataset
 from causaltraj.data.datamodule import TrajectoryDataModule
+from causaltraj.data.ethucy import EthUcyDataModule, EthUcyDataset
 from causaltraj.data.synthetic_datamodule import SyntheticDataModule, SyntheticTrajectoryDataset
 
 __all__ = [
-    "AGENT_FEATURES", "AgentType", "BatchValidationError", "LateralManeuver", "LongitudinalManeuver",
+    "APOLLO_AGENT_FEATURES", "AGENT_FEATURES", "ApolloScapeDataModule", "ApolloScapeDataset",
+    "EthUcyDataModule", "EthUcyDataset", "AgentType", "BatchValidationError", "LateralManeuver", "LongitudinalManeuver",
     "Prediction", "SampleCollator", "SceneBatch", "SyntheticDataModule", "SyntheticTrajectoryDataset",
     "TrajectoryDataModule", "TrajectorySample", "collate_samples",
 ]
