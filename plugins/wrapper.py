@@ -14,6 +14,10 @@ Factual and counterfactual strata are fused together in a single host.fuse call 
 With ``backdoor=None``, ``counterfactual=None`` and ``n_strata=1`` the wrapper is exactly its host.
 In training mode, the backdoor's loss L_back (on detached map tokens) is attached to the prediction
 as an auxiliary loss that :class:`causaltraj.tasks.TrajectoryLoss` adds to the objective.
+
+Caution with ``subtract``: any part of the host's context that does not depend on the target token
+cancels exactly in Ỹ − Ỹ_c. A host whose fuse concatenates a target-independent part (CS-LSTM's
+social pooling) loses that part entirely; use ``combine="learned"`` for such hosts.
 """
 
 from __future__ import annotations

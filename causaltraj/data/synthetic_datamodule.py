@@ -128,6 +128,8 @@ class SyntheticDataModule(TrajectoryDataModule):
         return int(np.random.SeedSequence([self.seed, *codes]).generate_state(1)[0])
 
     def domain_of(self, split: Split) -> str:
+        if self.test_split not in ("iid", "shifted"):
+            raise ValueError(f"test_split must be 'iid' or 'shifted', got {self.test_split!r}")
         if split in ("train", "val") or self.test_split == "iid":
             return self.train_domain
         return "source" if self.train_domain == "shifted" else "shifted"

@@ -2,7 +2,8 @@
 
 Builds the model of the config and, in the same process, the GRU baseline with the dataset's input
 sizes; feeds both the same batches from the config's datamodule (validation split) and reports
-trainable parameters, checkpoint size (state dict serialised in memory), median latency per scene at
+trainable parameters (and all parameters in the JSON line: a frozen backdoor still runs), checkpoint
+size (state dict serialised in memory), median latency per scene at
 batch 1, and throughput at batch ``--batch-size`` (scenes/s), each with its ratio to the GRU. Prints a
 markdown table and one JSON line. Ratios measured in one process hold on a noisy machine; absolute
 figures depend on it (``--threads`` fixes torch's thread count).
@@ -44,6 +45,7 @@ def measure(model: nn.Module, single, batch, repeats: int) -> dict[str, float]:
         batch_ms = _median_ms(lambda: model(batch), max(3, repeats // 5))
     return {
         "params": float(sum(p.numel() for p in model.parameters() if p.requires_grad)),
+        "params_total": float(sum(p.numel() for p in model.parameters())),
         "checkpoint_mb": _checkpoint_mb(model),
         "latency_ms": latency,
         "throughput": batch.batch_size / (batch_ms / 1e3),

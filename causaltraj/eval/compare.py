@@ -1,8 +1,9 @@
 """``causaltraj compare``: train (or load) several configs on one dataset with the same seed and budget,
 evaluate each on chosen test splits, and write a markdown table and a CSV.
 
-Columns: every test metric, trainable parameters, latency per scene (batch 1, median of repeated
-forward passes, measured in this one process so the models are comparable), and for each wrapped
+Columns: every test metric, parameters (all, frozen ones included: they run at inference), latency
+per scene on the CPU (batch 1, median of repeated forward passes, measured in this one process so
+the models are comparable; torch's thread count applies), and for each wrapped
 config ``X_causal.yaml`` the relative change against its host ``X.yaml`` when both are in the list.
 A run that fails is reported in the table with its error, never dropped.
 
@@ -60,12 +61,13 @@ def _latency_ms(model: torch.nn.Module, datamodule, repeats: int) -> float:
     dataset = datamodule.datasets["test"]
     model.eval()
     times = []
+    warmup = min(3, len(dataset) - 1)
     with torch.no_grad():
-        for i in range(min(repeats + 3, len(dataset))):
+        for i in range(min(repeats + warmup, len(dataset))):
             batch = collate_samples([dataset[i]])
             start = time.perf_counter()
             model(batch)
-            if i >= 3:  # the first calls warm up allocators and kernels
+            if i >= warmup:  # the first calls warm up allocators and kernels
                 times.append((time.perf_counter() - start) * 1e3)
     return statistics.median(times)
 
@@ -96,14 +98,19 @@ def run_config(spec: str, splits: list[str], split_arg: str, seed: int, override
             cb = trainer.checkpoint_callback
             ckpt = getattr(cb, "best_model_path", None) or None
         fit_seconds = time.perf_counter() - start
-        params = sum(p.numel() for p in task.model.parameters() if p.requires_grad)
+        params = sum(p.numel() for p in task.model.parameters())  # frozen parts run at inference too
+        if not hasattr(dm, split_arg):
+            raise ValueError(f"{type(dm).__name__} has no attribute {split_arg!r} to select the test split "
+                             "(set --split-arg)")
+        latency = None
         for r in results:
             setattr(dm, split_arg, r.split)
-            dm.datasets.pop("test", None)  # rebuilt for the new split
+            dm.datasets.pop("test", None)  # rebuilt for the new split (the datamodule validates the value)
             out = trainer.test(task, datamodule=dm, ckpt_path=ckpt, verbose=False)[0]
             r.metrics = {k.removeprefix("test/"): float(v) for k, v in out.items() if k != "test/loss"}
-            r.params, r.fit_seconds = params, fit_seconds
-            r.latency_ms = _latency_ms(task.model, dm, latency_repeats)
+            if latency is None:  # on the CPU, where trainer.test leaves the model; once per config
+                latency = _latency_ms(task.model.cpu(), dm, latency_repeats)
+            r.params, r.fit_seconds, r.latency_ms = params, fit_seconds, latency
     except Exception as exc:  # a failed run is a row of the table, not a crash of the comparison
         message = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
         traceback.print_exc()

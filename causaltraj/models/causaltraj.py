@@ -76,7 +76,8 @@ class CausalTraj(CausalWrapper):
             idx = last_valid_index(batch.future_mask)
             goal = batch.future[torch.arange(b, device=idx.device), idx] / 10.0  # endpoints are in 10 m units
             dist = (factual - goal[:, None, None, :]).norm(dim=-1)  # B × stages × K
-            l_int = dist.min(-1).values.mean()
+            has_goal = batch.future_mask.any(-1)  # a sample without any valid future has no endpoint
+            l_int = (dist.min(-1).values.mean(-1) * has_goal).sum() / has_goal.sum().clamp(min=1)
             pred.auxiliary_losses = {**pred.auxiliary_losses, "intention": self.intention_weight * l_int}
         return pred
 

@@ -1,5 +1,5 @@
 # CS-LSTM of cslstm.yaml wrapped in CausalWrapper. CS-LSTM encodes no map, so there is nothing for the
-# diffusion backdoor to stratify: the wrapper applies the zero counterfactual and subtraction only.
+# diffusion backdoor to stratify: the wrapper applies the zero counterfactual with a learned combination.
 #   causaltraj fit  --config configs/synthetic/cslstm_causal.yaml
 #   causaltraj test --config configs/synthetic/cslstm_causal.yaml --ckpt_path runs/synthetic/cslstm_causal/checkpoints/best.ckpt --data.test_split shifted
 seed_everything: 0
@@ -18,7 +18,9 @@ model:
         backdoor: null  # CS-LSTM has no map tokens to stratify: counterfactual analysis only
         counterfactual: zeros
         n_strata: 1
-        combine: subtract
+        # learned, not subtract: CS-LSTM's context is [social pooling, target dynamics]; the zero
+        # counterfactual changes only the target, so Ỹ − Ỹ_c would cancel the social part exactly
+        combine: learned
     eval_modes: [1, 5, 10]
     optimizer:
       class_path: torch.optim.AdamW

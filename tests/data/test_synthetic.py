@@ -203,3 +203,10 @@ def test_a_datamodule_that_finds_no_samples_says_so():
 
     with pytest.raises(ValueError, match="Empty: split 'train' has 0 samples"):
         Empty().setup("fit")
+
+
+def test_an_unknown_test_split_set_after_construction_is_rejected():
+    dm = SyntheticDataModule(num_test=8)
+    dm.test_split = "typo"
+    with pytest.raises(ValueError, match="test_split must be 'iid' or 'shifted'"):
+        dm.setup("test")

@@ -125,3 +125,17 @@ def test_backdoor_on_a_host_without_map_tokens_is_a_clear_error(synthetic_batch)
     with pytest.raises(ValueError, match="needs map tokens"):
         wrapper(synthetic_batch)
     assert CausalWrapper(CSLSTM(future_steps=12))(synthetic_batch).trajectories.shape == (16, 6, 12, 2)
+
+
+def test_subtraction_cancels_a_target_independent_context_and_learned_combination_keeps_it(synthetic_batch):
+    # CS-LSTM's context is [social pooling, target dynamics]: with the zero counterfactual, subtraction
+    # removes every trace of the neighbours, the learned combination does not
+    moved = synthetic_batch.replace(neighbour_history=synthetic_batch.neighbour_history + 5.0)
+    for combine, depends_on_neighbours in (("subtract", False), ("learned", True)):
+        torch.manual_seed(0)
+        model = CausalWrapper(CSLSTM(future_steps=12), combine=combine).eval()
+        if combine == "learned":  # the learned part starts at zero; give it weights to show the path
+            torch.nn.init.normal_(model.combiner[-1].weight, std=0.1)
+        with torch.no_grad():
+            a, b = model(synthetic_batch).trajectories, model(moved).trajectories
+        assert (not torch.allclose(a, b, atol=1e-4)) == depends_on_neighbours
