@@ -10,7 +10,10 @@ import yaml
 
 from causaltraj.cli import TOOLS, main
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").rglob("*.yaml"))
+ROOT_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+#: full configs; configs/<dataset>/variants/<base>/<name>.yaml are fragments merged onto <base>.yaml
+CONFIGS = sorted(p for p in ROOT_CONFIGS.rglob("*.yaml") if "variants" not in p.parts)
+VARIANTS = sorted(ROOT_CONFIGS.glob("*/variants/*/*.yaml"))
 SMALL_SYNTHETIC = ["--data.num_train", "96", "--data.num_val", "48", "--data.num_test", "48"]
 
 
@@ -47,6 +50,15 @@ def test_every_config_runs_fast_dev_run(config, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config)]) == 0
     assert main(["test", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config)]) == 0
+
+
+@pytest.mark.parametrize("fragment", VARIANTS, ids=lambda p: p.relative_to(ROOT_CONFIGS).as_posix())
+def test_every_variant_fragment_runs_on_its_base_config(fragment, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    base = fragment.parents[2] / f"{fragment.parent.name}.yaml"
+    assert base.is_file(), f"{fragment}: no base config {base}"
+    assert main(["fit", "--config", str(base), "--config", str(fragment), "--trainer.fast_dev_run", "true",
+                 *shrink(base)]) == 0
 
 
 def test_fit_saves_checkpoints_and_the_resolved_config_beside_them(tmp_path, monkeypatch, capsys):

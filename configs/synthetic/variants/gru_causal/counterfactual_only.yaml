@@ -1,0 +1,7 @@
+# gru_causal.yaml without the backdoor: the zero counterfactual and subtraction only.
+model:
+  init_args:
+    model:
+      init_args:
+        backdoor: null
+        n_strata: 1
