@@ -12,6 +12,9 @@ Reimplemented from the paper's description (sizes as in the paper and its public
   Gaussian per step. Every maneuver pair is decoded, so the K = 3 × L trajectories come with mode
   probabilities P(lat)·P(lon) — the argmax mode is CS-LSTM's "predicted maneuver" trajectory.
 
+Training follows CS-LSTM: the trajectory of the *labelled* maneuver pair is supervised
+(``TrajectoryLoss(mode_selection="maneuver")`` in the configs), the maneuver heads by cross-entropy.
+
 Grid cells come from the batch's ``neighbour_grid`` (lane·13 + cell, as the highway readers provide)
 or, where a dataset has no lanes of its own, from an equivalent occupancy grid around the target:
 lane = round(y / lane_width) (left, same, right), cell = round(x / cell_length) + 6. Several
@@ -117,7 +120,8 @@ class CSLSTM(nn.Module):
         scales = torch.exp(out[..., 2:4].clamp(-6, 6)) / self.input_scale
         mode_logits = lat_logits.log_softmax(-1)[:, self.mode_lat] + lon_logits.log_softmax(-1)[:, self.mode_lon]
         return Prediction(trajectories=traj, mode_logits=mode_logits, scales=scales,
-                          lateral_logits=lat_logits, longitudinal_logits=lon_logits)
+                          lateral_logits=lat_logits, longitudinal_logits=lon_logits,
+                          mode_maneuvers=torch.stack([self.mode_lat, self.mode_lon], -1))
 
     def forward(self, batch: SceneBatch) -> Prediction:
         return self.decode(self.fuse(self.encode(batch)), batch)

@@ -9,7 +9,9 @@ few steps turns S^h into n strata S^{h,1..n} in one batched pass.
 learned prior P(S) and the observed map no longer enters the prediction (the literal reading of the
 paper's "eventually rendering it entirely stochastic"); values below 1 noise S^h only up to step
 strength·T and denoise back (SDEdit-style), so each stratum is a plausible variation of the observed
-road structure. The default 0.5 keeps the observed road in play; set 1.0 for the literal variant.
+road structure. With the linear schedule, strength 0.2 starts at ᾱ ≈ 0.67 (signal 0.82, noise 0.58 of
+the standardised tokens) and is the default; 0.5 already starts at 96 % noise (ᾱ ≈ 0.07), which in
+our synthetic runs destroyed most of the map information; 1.0 is the literal variant.
 
 Tokens are standardised with running per-dimension statistics (updated by :meth:`loss` in training
 mode), because a DDPM assumes roughly unit-variance data while encoder outputs have arbitrary scale.
@@ -91,7 +93,7 @@ class DiffusionBackdoor(nn.Module):
     running_mean: Tensor
     running_var: Tensor
 
-    def __init__(self, token_dim: int, num_steps: int = 100, sample_steps: int = 5, strength: float = 0.5,
+    def __init__(self, token_dim: int, num_steps: int = 100, sample_steps: int = 5, strength: float = 0.2,
                  num_layers: int = 2, num_heads: int = 4, momentum: float = 0.05) -> None:
         super().__init__()
         if not 0.0 < strength <= 1.0:

@@ -274,6 +274,8 @@ class Prediction:
     * ``lateral_logits``: ``B × 3`` and ``longitudinal_logits``: ``B × L`` maneuver logits, optional
     * ``auxiliary_losses``: scalar losses a predictor adds to the objective in training (e.g. the
       backdoor's L_back); the task adds them to the loss and logs them under their names
+    * ``mode_maneuvers``: ``K × 2`` long, optional: the (lateral, longitudinal) maneuver each mode is
+      conditioned on (maneuver-based predictors such as CS-LSTM)
     """
 
     trajectories: Tensor
@@ -282,6 +284,7 @@ class Prediction:
     lateral_logits: Tensor | None = None
     longitudinal_logits: Tensor | None = None
     auxiliary_losses: dict[str, Tensor] = field(default_factory=dict)
+    mode_maneuvers: Tensor | None = None
 
     @property
     def probs(self) -> Tensor:

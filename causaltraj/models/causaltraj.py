@@ -48,7 +48,7 @@ class CausalTraj(CausalWrapper):
     def __init__(self, future_steps: int = 12, num_modes: int = 6, dim: int = 64,
                  agent_features: int = len(AGENT_FEATURES), map_features: int | None = 8,
                  bev_channels: int | None = 3, variant: Variant = "E", n_strata: int = 3,
-                 sample_steps: int = 2, strength: float = 0.5, diffusion_steps: int = 100,
+                 sample_steps: int = 2, strength: float = 0.2, diffusion_steps: int = 100,
                  denoiser_layers: int = 1,
                  counterfactual: CounterfactualName = "zero_history", progressive_stages: int = 2,
                  stage: Literal["joint", "backdoor", "causal"] = "joint", intention_weight: float = 0.5) -> None:

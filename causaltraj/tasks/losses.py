@@ -29,6 +29,7 @@ from causaltraj.metrics.functional import ade_per_mode
 from causaltraj.metrics.weighted_displacement import APOLLO_CLASSES
 
 L0Name = Literal["min_ade", "wsade", "mse"]
+ModeSelection = Literal["best", "maneuver"]
 
 
 def _masked_ce(logits: Tensor | None, labels: Tensor) -> Tensor | None:
@@ -47,11 +48,19 @@ class TrajectoryLoss(nn.Module):
         maneuver_weight: weight of the maneuver cross-entropy (0 disables it).
         learnable_weights: learn λ_0, λ_1 (else both are 1).
         scale_floor: minimum Laplace scale (m).
+        mode_selection: which mode L0 and the NLL supervise: ``best`` (winner-takes-all, the mode
+            closest to the ground truth) or ``maneuver`` (CS-LSTM: the mode conditioned on the
+            labelled maneuver pair, from ``Prediction.mode_maneuvers``; samples without labels fall
+            back to ``best``).
     """
 
     def __init__(self, l0: L0Name = "min_ade", nll: bool = True, maneuver_weight: float = 0.5,
-                 learnable_weights: bool = True, scale_floor: float = 0.05) -> None:
+                 learnable_weights: bool = True, scale_floor: float = 0.05,
+                 mode_selection: ModeSelection = "best") -> None:
         super().__init__()
+        if mode_selection not in ("best", "maneuver"):
+            raise ValueError(f"mode_selection must be 'best' or 'maneuver', got {mode_selection!r}")
+        self.mode_selection = mode_selection
         if l0 not in ("min_ade", "wsade", "mse"):
             raise ValueError(f"unknown L0 {l0!r}; expected 'min_ade', 'wsade' or 'mse'")
         self.l0, self.nll, self.maneuver_weight, self.scale_floor = l0, nll, maneuver_weight, scale_floor
@@ -70,6 +79,12 @@ class TrajectoryLoss(nn.Module):
         traj = pred.trajectories  # B × K × T × 2
         ade = ade_per_mode(traj, target, mask)  # B × K
         best = ade.detach().argmin(-1)
+        if self.mode_selection == "maneuver":
+            if pred.mode_maneuvers is None:
+                raise ValueError("mode_selection='maneuver' needs a predictor that sets Prediction.mode_maneuvers")
+            labels = torch.stack([batch.lateral_maneuver, batch.longitudinal_maneuver], -1)  # B × 2
+            match = (pred.mode_maneuvers.unsqueeze(0) == labels.unsqueeze(1)).all(-1)  # B × K
+            best = torch.where(match.any(-1), match.long().argmax(-1), best)
         arange = torch.arange(traj.shape[0], device=traj.device)
         if self.l0 == "min_ade":
             l0 = ade[arange, best].mean()

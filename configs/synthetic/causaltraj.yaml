@@ -22,7 +22,7 @@ model:
         variant: E
         n_strata: 3
         sample_steps: 2
-        strength: 0.5
+        strength: 0.2
         counterfactual: zero_history
         progressive_stages: 2
         stage: joint

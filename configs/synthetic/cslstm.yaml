@@ -12,6 +12,9 @@ model:
         future_steps: 12
         num_lateral: 3
         num_longitudinal: 3
+    loss:
+      class_path: causaltraj.tasks.TrajectoryLoss
+      init_args: {mode_selection: maneuver}
     eval_modes: [1, 5, 10]
     optimizer:
       class_path: torch.optim.AdamW

@@ -21,6 +21,9 @@ model:
         # learned, not subtract: CS-LSTM's context is [social pooling, target dynamics]; the zero
         # counterfactual changes only the target, so Ỹ − Ỹ_c would cancel the social part exactly
         combine: learned
+    loss:
+      class_path: causaltraj.tasks.TrajectoryLoss
+      init_args: {mode_selection: maneuver}
     eval_modes: [1, 5, 10]
     optimizer:
       class_path: torch.optim.AdamW

@@ -20,7 +20,7 @@ model:
             use_map: true
         backdoor:
           class_path: causaltraj.plugins.DiffusionBackdoor
-          init_args: {token_dim: 64, num_steps: 100, sample_steps: 2, strength: 0.5, num_layers: 1}
+          init_args: {token_dim: 64, num_steps: 100, sample_steps: 2, strength: 0.2, num_layers: 1}
         counterfactual: zeros
         n_strata: 3
         combine: subtract

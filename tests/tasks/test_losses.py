@@ -60,3 +60,21 @@ def test_every_learnable_weight_gets_a_gradient_even_without_scales(synthetic_ba
     loss_fn = TrajectoryLoss()
     loss_fn(pred, synthetic_batch)["loss"].backward()
     assert loss_fn.log_vars.grad is not None and loss_fn.log_vars.grad.shape == (2,)
+
+
+def test_maneuver_mode_selection_supervises_the_labelled_maneuver_mode(synthetic_batch):
+    from causaltraj.baselines import CSLSTM
+
+    pred = CSLSTM(future_steps=12, num_longitudinal=3)(synthetic_batch)
+    pred.trajectories.data[:] = 50.0
+    lat, lon = synthetic_batch.lateral_maneuver, synthetic_batch.longitudinal_maneuver
+    labelled = lat * 3 + lon  # lateral-major mode index
+    pred.trajectories.data[torch.arange(16), labelled] = synthetic_batch.future  # only that mode is perfect
+    wrong = (labelled + 1) % 9
+    pred.trajectories.data[torch.arange(16), wrong] = synthetic_batch.future + 0.01  # nearly perfect too
+    out = TrajectoryLoss(mode_selection="maneuver", learnable_weights=False, nll=False, maneuver_weight=0)(
+        pred, synthetic_batch)
+    assert out["l0"] < 1e-5
+    batch = synthetic_batch.replace(lateral_maneuver=torch.full_like(lat, -1))  # no labels: winner-takes-all
+    out = TrajectoryLoss(mode_selection="maneuver", learnable_weights=False, nll=False, maneuver_weight=0)(pred, batch)
+    assert out["l0"] < 1e-5
