@@ -38,7 +38,6 @@ from __future__ import annotations
 import itertools
 import re
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +54,8 @@ from causaltraj.data.batch import (
     agent_features_from_positions,
 )
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
+from causaltraj.data.neighbours import nearest_rows
+from causaltraj.data.text_table import read_table
 
 COLUMNS: tuple[str, ...] = ("frame_id", "object_id", "object_type", "x", "y", "z", "length", "width",
                             "height", "heading")
@@ -75,78 +76,13 @@ class ApolloScapeFormatError(ValueError):
 
 
 # ---------------------------------------------------------------------------------------------- reading
-def _nonblank_line_numbers(path: Path) -> np.ndarray:
-    """1-based line numbers of the non-blank, non-comment lines (the rows ``np.loadtxt`` returns)."""
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        keep = [i for i, line in enumerate(fh, 1) if line.split("#", 1)[0].strip()]
-    return np.asarray(keep, dtype=np.int64)
-
-
-def _diagnose(path: Path, ncols: int, names: Sequence[str], delimiter: str | None,
-              error: type[ValueError]) -> ValueError:
-    """Find the first malformed line (only called after the fast reader failed)."""
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        for i, line in enumerate(fh, 1):
-            body = line.split("#", 1)[0]
-            if not body.strip():
-                continue
-            parts = [p.strip() for p in body.rstrip("\r\n").split(delimiter)] if delimiter else body.split()
-            if not parts:
-                continue
-            if len(parts) != ncols:
-                what = "truncated row" if len(parts) < ncols else "too many columns"
-                return error(
-                    f"{path}:{i}: {what}: expected {ncols} columns ({' '.join(names)}), got {len(parts)}: "
-                    f"{line.strip()!r}")
-            for name, value in zip(names, parts):
-                try:
-                    float(value)
-                except ValueError:
-                    return error(f"{path}:{i}: column {name!r} is not a number: {value!r}")
-    return error(f"{path}: could not be parsed as {ncols} numeric columns")
-
-
-def read_table(path: str | Path, names: Sequence[str], delimiter: str | None = None,
-               kind: str = "ApolloScape",
-               error: type[ValueError] = ApolloScapeFormatError) -> tuple[np.ndarray, np.ndarray]:
-    """Read a numeric whitespace/delimiter-separated table with validation.
-
-    Returns ``(rows, line_numbers)``: float64 ``N × len(names)`` and the 1-based line of each row.
-    Raises ``error`` (:class:`ApolloScapeFormatError` by default) naming file and line for an empty file, a row with missing
-    or extra columns (truncated rows), a non-numeric value or a non-finite value (NaN/inf).
-    """
-    path = Path(path)
-    ncols = len(names)
-    if not path.is_file():
-        raise FileNotFoundError(f"{kind} file not found: {path}")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": handled below
-            rows = np.loadtxt(path, dtype=np.float64, ndmin=2, delimiter=delimiter, comments="#")
-    except ValueError:
-        raise _diagnose(path, ncols, names, delimiter, error) from None
-    if rows.size == 0:
-        raise error(f"{path}: the file is empty (no data rows); expected {kind} rows "
-                                     f"'{' '.join(names)}'")
-    lines = _nonblank_line_numbers(path)
-    if rows.shape[1] != ncols:
-        raise error(f"{path}:{lines[0]}: expected {ncols} columns ({' '.join(names)}), "
-                                     f"got {rows.shape[1]}")
-    bad = ~np.isfinite(rows)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise error(f"{path}:{lines[r]}: column {names[c]!r} holds a non-finite value "
-                                     f"({rows[r, c]}); missing values must be left out, not written as NaN")
-    return rows, lines
-
-
 def read_apolloscape_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read and validate one ApolloScape trajectory file: ``(rows N × 10 float64, line numbers N)``.
 
     Besides :func:`read_table`'s checks: frame and object ids must be non-negative integers, types in
     1..5, lengths/widths non-negative, and no (frame, object) pair may appear twice.
     """
-    rows, lines = read_table(path, COLUMNS)
+    rows, lines = read_table(path, COLUMNS, kind="ApolloScape", error=ApolloScapeFormatError)
 
     def fail(mask: np.ndarray, msg: str) -> None:
         if mask.any():
@@ -251,18 +187,6 @@ def _rotate(xy: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor) -> to
     c, s = torch.cos(heading), torch.sin(heading)
     d = xy - origin
     return torch.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
-
-
-def nearest_rows(local_xy: torch.Tensor, mask: torch.Tensor, k: int | None) -> torch.Tensor:
-    """Indices (into rows 1..) of the ``k`` neighbours nearest to the origin at their last observed
-    step, nearest first; all of them, in their original order, when ``k`` is None or not smaller."""
-    n = local_xy.shape[0] - 1
-    if k is None or n <= k:
-        return torch.arange(1, n + 1)
-    steps = torch.arange(mask.shape[1])
-    last = (mask[1:].long() * (steps + 1)).argmax(1)  # last valid step of each neighbour
-    dist = local_xy[1:].gather(1, last[:, None, None].expand(-1, 1, 2)).squeeze(1).norm(dim=-1)
-    return dist.topk(k, largest=False).indices + 1
 
 
 class ApolloScapeDataset(Dataset):

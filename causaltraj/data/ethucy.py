@@ -29,9 +29,10 @@ import torch
 from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import Dataset
 
-from causaltraj.data.apolloscape import nearest_rows, read_table
 from causaltraj.data.batch import AgentType, TrajectorySample, agent_features_from_positions
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
+from causaltraj.data.neighbours import nearest_rows
+from causaltraj.data.text_table import read_table
 
 COLUMNS: tuple[str, ...] = ("frame", "ped_id", "x", "y")
 SCENES: tuple[str, ...] = ("eth", "hotel", "univ", "zara1", "zara2")
