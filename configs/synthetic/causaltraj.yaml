@@ -1,8 +1,9 @@
 # The native CausalTraj model (paper, all components; variant E) on the synthetic benchmark, trained in
-# one stage (joint). Two-step strategy of the paper, from the same config:
-#   step 1: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage backdoor
-#   step 2: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage causal \
-#             --model.init_args.init_weights runs/synthetic/causaltraj/checkpoints/best.ckpt
+# one stage (joint). Two-step strategy of the paper, from the same config (README, "The native model"):
+#   step 1: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage=backdoor
+#           cp runs/synthetic/causaltraj/checkpoints/best.ckpt runs/synthetic/causaltraj_step1.ckpt
+#   step 2: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage=causal \
+#             --model.init_args.init_weights=runs/synthetic/causaltraj_step1.ckpt
 # Ablations: --model.init_args.model.init_args.variant A|B|C|D.
 #   causaltraj fit  --config configs/synthetic/causaltraj.yaml
 #   causaltraj test --config configs/synthetic/causaltraj.yaml --ckpt_path runs/synthetic/causaltraj/checkpoints/best.ckpt --data.test_split shifted
