@@ -100,3 +100,19 @@ def test_empty_split_is_an_error(tmp_path, monkeypatch):
     config = Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "cv.yaml"
     with pytest.raises(ValueError, match="num_val must be positive"):
         main(["validate", "--config", str(config), "--data.num_val", "0"])
+
+
+def test_two_step_training_from_the_cli(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = str(ROOT_CONFIGS / "synthetic" / "causaltraj.yaml")
+    stage = "--model.init_args.model.init_args.stage"
+    quick = ["--trainer.max_epochs", "1", "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "1",
+             "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC]
+    assert main(["fit", "--config", config, f"{stage}=backdoor", *quick]) == 0
+    step1 = tmp_path / "step1.ckpt"
+    (tmp_path / "runs" / "synthetic" / "causaltraj" / "checkpoints" / "best.ckpt").rename(step1)
+    assert main(["fit", "--config", config, f"{stage}=causal", f"--model.init_args.init_weights={step1}", *quick]) == 0
+    gru = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints" / "best.ckpt"
+    main(["fit", "--config", str(ROOT_CONFIGS / "synthetic" / "gru.yaml"), *quick])
+    with pytest.raises(ValueError, match="does not fit this model"):
+        main(["fit", "--config", config, f"--model.init_args.init_weights={gru}", *quick])
