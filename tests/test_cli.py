@@ -112,6 +112,10 @@ def test_two_step_training_from_the_cli(tmp_path, monkeypatch):
     step1 = tmp_path / "step1.ckpt"
     (tmp_path / "runs" / "synthetic" / "causaltraj" / "checkpoints" / "best.ckpt").rename(step1)
     assert main(["fit", "--config", config, f"{stage}=causal", f"--model.init_args.init_weights={step1}", *quick]) == 0
+    # testing the step-2 checkpoint does not need the step-1 file any more
+    step2 = tmp_path / "runs" / "synthetic" / "causaltraj" / "checkpoints" / "best.ckpt"
+    step1.unlink()
+    assert main(["test", "--config", config, "--ckpt_path", str(step2), *quick]) == 0
     gru = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints" / "best.ckpt"
     main(["fit", "--config", str(ROOT_CONFIGS / "synthetic" / "gru.yaml"), *quick])
     with pytest.raises(ValueError, match="does not fit this model"):

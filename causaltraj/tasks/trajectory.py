@@ -45,8 +45,9 @@ class TrajectoryTask(pl.LightningModule):
         miss_threshold: miss-rate tolerance (m), 2 m as nuscenes-devkit.
         optimizer: optimizer factory (``class_path`` + ``init_args`` in configs).
         lr_scheduler: optional scheduler factory, stepped per epoch.
-        init_weights: a checkpoint whose model weights initialise this task (optimizer state and
-            epoch are not taken over) — step 2 of the two-step strategy starts from step 1's weights.
+        init_weights: a checkpoint whose model weights initialise this task when a fit starts afresh
+            (optimizer state and epoch are not taken over; ignored when resuming with ``ckpt_path``
+            and outside ``fit``) — step 2 of the two-step strategy starts from step 1's weights.
     """
 
     def __init__(
@@ -73,8 +74,13 @@ class TrajectoryTask(pl.LightningModule):
         metrics = self.configure_metrics()
         self.val_metrics = metrics.clone(prefix="val/")
         self.test_metrics = metrics.clone(prefix="test/")
-        if init_weights is not None:
-            self._load_weights(init_weights)
+        self.init_weights = init_weights
+
+    def on_fit_start(self) -> None:
+        # only when a fit starts afresh: a resumed run (ckpt_path) already has its own weights, and
+        # validate/test/predict never need the step-1 file
+        if self.init_weights is not None and self.trainer.ckpt_path is None:
+            self._load_weights(self.init_weights)
 
     def _load_weights(self, path: str) -> None:
         import os
