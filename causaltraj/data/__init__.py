@@ -1,5 +1,10 @@
 """Data: the batch contract, readers, datamodules, transforms and the synthetic benchmark."""
 
+from causaltraj.data.apolloscape import (
+    APOLLO_AGENT_FEATURES,
+    ApolloScapeDataModule,
+    ApolloScapeDataset,
+)
 from causaltraj.data.batch import (
     AGENT_FEATURES,
     AgentType,
@@ -12,7 +17,6 @@ from causaltraj.data.batch import (
     TrajectorySample,
     collate_samples,
 )
-from causaltraj.data.apolloscape import APOLLO_AGENT_FEATURES, ApolloScapeDataModule, ApolloScapeDataset
 from causaltraj.data.datamodule import TrajectoryDataModule
 from causaltraj.data.ethucy import EthUcyDataModule, EthUcyDataset
 from causaltraj.data.synthetic_datamodule import SyntheticDataModule, SyntheticTrajectoryDataset

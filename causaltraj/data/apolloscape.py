@@ -52,6 +52,7 @@ from causaltraj.data.batch import (
     AgentType,
     TrajectorySample,
     agent_features_from_positions,
+    to_target_frame,
 )
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
@@ -182,13 +183,6 @@ def parse_sample_id(sample_id: str) -> dict[str, object]:
 
 
 # ---------------------------------------------------------------------------------------------- dataset
-def _rotate(xy: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
-    """Global → target frame: R(−heading) (xy − origin)."""
-    c, s = torch.cos(heading), torch.sin(heading)
-    d = xy - origin
-    return torch.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
-
-
 class ApolloScapeDataset(Dataset):
     """Windows of ApolloScape sequences as :class:`TrajectorySample` (built lazily per item).
 
@@ -249,7 +243,7 @@ class ApolloScapeDataset(Dataset):
 
     def _features(self, xy: torch.Tensor, attrs: torch.Tensor, mask: torch.Tensor, origin: torch.Tensor,
                   heading: torch.Tensor) -> torch.Tensor:
-        local = _rotate(xy, origin, heading)
+        local = to_target_frame(xy, origin, heading)
         kin = agent_features_from_positions(local, mask, DT)
         rel = attrs[..., 0].double() - heading
         extra = torch.stack([torch.cos(rel), torch.sin(rel), attrs[..., 1].double(), attrs[..., 2].double()], -1)
@@ -279,7 +273,7 @@ class ApolloScapeDataset(Dataset):
             rows, feats, mask = rows[keep], feats[keep], mask[keep]
         future = future_mask = None
         if self.with_future:
-            future = _rotate(xy_all[o, last + 1:last + 1 + t], origin, heading).float()
+            future = to_target_frame(xy_all[o, last + 1:last + 1 + t], origin, heading).float()
             future_mask = present_all[o, last + 1:last + 1 + t].clone()
             future = future * future_mask.unsqueeze(-1)
         raw_type = int(seq.object_types[o])

@@ -102,6 +102,17 @@ def agent_features_from_positions(xy: Tensor, mask: Tensor, dt: float) -> Tensor
     return torch.cat([xy, vel, acc], dim=-1) * m.unsqueeze(-1)
 
 
+def to_target_frame(xy: Tensor, origin: Tensor, heading: Tensor) -> Tensor:
+    """Global → target frame, R(−heading)·(xy − origin); the inverse of :meth:`SceneBatch.to_global`.
+
+    ``xy`` ``... × 2`` (m), ``origin`` broadcastable to it (``2`` or ``... × 2``), ``heading`` rad
+    broadcastable to ``xy[..., 0]``.
+    """
+    c, s = torch.cos(heading), torch.sin(heading)
+    d = xy - origin
+    return torch.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
+
+
 @dataclass
 class TrajectorySample:
     """One target agent and its scene, unbatched. Shapes:

@@ -29,7 +29,12 @@ import torch
 from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import Dataset
 
-from causaltraj.data.batch import AgentType, TrajectorySample, agent_features_from_positions
+from causaltraj.data.batch import (
+    AgentType,
+    TrajectorySample,
+    agent_features_from_positions,
+    to_target_frame,
+)
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
 from causaltraj.data.text_table import read_table
@@ -89,12 +94,6 @@ def read_ethucy_file(path: str | Path, frame_step: int = 10) -> EthUcySequence:
     return EthUcySequence(Path(path).name, f0 + frame_step * np.arange(n_frames), ped_ids, xy, present, line_of)
 
 
-def _rotate(xy: torch.Tensor, origin: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
-    c, s = torch.cos(heading), torch.sin(heading)
-    d = xy - origin
-    return torch.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], -1)
-
-
 class EthUcyDataset(Dataset):
     """Windows of ETH/UCY files as :class:`TrajectorySample`, built lazily per item.
 
@@ -145,13 +144,13 @@ class EthUcyDataset(Dataset):
         origin = xy[0, -1]
         motion = xy[0, -1] - xy[0, 0]
         heading = torch.atan2(motion[1], motion[0]) if float(motion.norm()) >= MIN_MOTION else origin.new_zeros(())
-        feats = agent_features_from_positions(_rotate(xy, origin, heading), mask, DT).float()
+        feats = agent_features_from_positions(to_target_frame(xy, origin, heading), mask, DT).float()
         if self.max_neighbours is not None and len(rows) - 1 > self.max_neighbours:
             keep = torch.cat([torch.tensor([0]), nearest_rows(feats[..., :2], mask, self.max_neighbours)])
             rows, feats, mask = rows[keep], feats[keep], mask[keep]
         future = future_mask = None
         if self.with_future:
-            future = _rotate(xy_all[p, s + h:s + h + t], origin, heading).float()
+            future = to_target_frame(xy_all[p, s + h:s + h + t], origin, heading).float()
             future_mask = torch.ones(t, dtype=torch.bool)
         last = s + h - 1
         sid = f"{seq.name}:{int(seq.lines[p, last])}:frame={int(seq.frame_ids[last])}:ped={int(seq.ped_ids[p])}"

@@ -121,3 +121,16 @@ def test_agent_features_after_missing_steps_have_no_spurious_jumps():
     feats = agent_features_from_positions(xy, mask, 0.5)
     assert feats[mask, 2].tolist() == [10.0] * 4 and feats[mask, 4].abs().max() == 0
     assert feats[~mask].abs().sum() == 0
+
+
+def test_to_target_frame_is_the_inverse_of_to_global():
+    from causaltraj.data.batch import to_target_frame
+
+    batch = collate_samples([make_sample(sid="a"), make_sample(sid="b")])
+    batch.heading = torch.tensor([0.3, -2.5])
+    local = torch.randn(2, 4, 2)
+    back = to_target_frame(batch.to_global(local), batch.origin[:, None, :], batch.heading[:, None])
+    assert torch.allclose(back, local, atol=1e-5)
+    # a point one metre ahead along the heading is (1, 0) in the target frame
+    ahead = batch.origin + torch.stack([batch.heading.cos(), batch.heading.sin()], -1)
+    assert torch.allclose(to_target_frame(ahead, batch.origin, batch.heading), torch.tensor([[1.0, 0.0]] * 2), atol=1e-6)
