@@ -29,6 +29,7 @@ TOOLS: dict[str, str] = {
     "bench-data": "causaltraj.eval.data_throughput:main",
     "compare": "causaltraj.eval.compare:main",
     "bench": "causaltraj.eval.bench:main",
+    "preprocess": "causaltraj.data.preprocess:main",
 }
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -28,9 +29,25 @@ REAL_DATA = {
 }
 
 
-def shrink(config: Path) -> list[str]:
+#: fixture-backed datamodules (datasets absent here): class name → "file:function", a file under
+#: tests/ whose function(directory) writes a small fixture in the published format there and returns
+#: the CLI overrides that point the config at it
+FIXTURE_DATA: dict[str, str] = {}
+
+
+def _fixture_overrides(spec: str, directory: Path) -> list[str]:
+    file, func = spec.split(":")
+    loader = importlib.util.spec_from_file_location(Path(file).stem, Path(__file__).parent / file)
+    module = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(module)
+    return list(getattr(module, func)(directory))
+
+
+def shrink(config: Path, tmp_path: Path) -> list[str]:
     data = yaml.safe_load(config.read_text())["data"]
     name = data["class_path"].rsplit(".", 1)[-1]
+    if name in FIXTURE_DATA:
+        return _fixture_overrides(FIXTURE_DATA[name], tmp_path / "fixture")
     if name in REAL_DATA:
         folder, overrides = REAL_DATA[name]
         if not (SHARED_DATA / folder).is_dir():
@@ -48,8 +65,8 @@ def test_configs_exist():
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.relative_to(p.parents[1]).as_posix())
 def test_every_config_runs_fast_dev_run(config, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config)]) == 0
-    assert main(["test", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config)]) == 0
+    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config, tmp_path)]) == 0
+    assert main(["test", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config, tmp_path)]) == 0
 
 
 @pytest.mark.parametrize("fragment", VARIANTS, ids=lambda p: p.relative_to(ROOT_CONFIGS).as_posix())
@@ -58,7 +75,7 @@ def test_every_variant_fragment_runs_on_its_base_config(fragment, tmp_path, monk
     base = fragment.parents[2] / f"{fragment.parent.name}.yaml"
     assert base.is_file(), f"{fragment}: no base config {base}"
     assert main(["fit", "--config", str(base), "--config", str(fragment), "--trainer.fast_dev_run", "true",
-                 *shrink(base)]) == 0
+                 *shrink(base, tmp_path)]) == 0
 
 
 def test_fit_saves_checkpoints_and_the_resolved_config_beside_them(tmp_path, monkeypatch, capsys):

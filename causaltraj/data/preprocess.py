@@ -1,0 +1,30 @@
+"""``causaltraj preprocess --dataset NAME ...``: one entry point, one preprocessing module per dataset.
+
+Each dataset's module owns its own options (raw input paths, cache layout); this module only picks
+it from ``--dataset`` and hands it the full argument list, so adding a dataset is one line in
+:data:`PREPROCESSORS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from collections.abc import Sequence
+
+#: dataset name → "module:function(argv) -> exit code"; the function receives every argument,
+#: ``--dataset`` included, so its own parser can read it too.
+PREPROCESSORS: dict[str, str] = {
+    "ngsim": "causaltraj.data.highway_preprocess:main",
+    "highd": "causaltraj.data.highway_preprocess:main",
+    "mocad": "causaltraj.data.highway_preprocess:main",
+    "nuscenes": "causaltraj.data.nuscenes_preprocess:main",
+}
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="causaltraj preprocess", add_help=False)
+    parser.add_argument("--dataset", choices=sorted(PREPROCESSORS), required=True,
+                        help="which dataset's raw files to turn into a cache")
+    args, _ = parser.parse_known_args(list(argv))
+    module, func = PREPROCESSORS[args.dataset].split(":")
+    return int(getattr(importlib.import_module(module), func)(list(argv)) or 0)
