@@ -2,8 +2,8 @@
 
 ``causaltraj fit|validate|test|predict --config FILE`` is Lightning's own ``LightningCLI`` (subclass
 mode for model and data, so any task/predictor/datamodule is selected by ``class_path`` in YAML).
-Tool subcommands (``bench-data``, ``compare``, ``bench`` now; ``preprocess``, ``bench``, ``compare``, ``eval``, ``viz``,
-``export`` as they land) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
+Tool subcommands (``bench-data``, ``compare``, ``bench``, ``preprocess``, ``domain-stats``, ``eval``, ``viz``,
+``export``, ``memory``) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
 adding one never touches the Lightning wiring: map a name to ``"module:function"``, where the
 function takes the remaining argv and returns an exit code.
 """
@@ -30,6 +30,11 @@ TOOLS: dict[str, str] = {
     "compare": "causaltraj.eval.compare:main",
     "bench": "causaltraj.eval.bench:main",
     "preprocess": "causaltraj.data.preprocess:main",
+    "domain-stats": "causaltraj.eval.domain_statistics:main",
+    "eval": "causaltraj.eval.runner:main",
+    "viz": "causaltraj.viz:main",
+    "export": "causaltraj.eval.export:main",
+    "memory": "causaltraj.eval.memory:main",
 }
 
 

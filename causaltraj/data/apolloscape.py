@@ -57,6 +57,7 @@ from causaltraj.data.batch import (
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
 from causaltraj.data.text_table import read_table
+from causaltraj.data.transforms import BatchTransform
 
 COLUMNS: tuple[str, ...] = ("frame_id", "object_id", "object_type", "x", "y", "z", "length", "width",
                             "height", "heading")
@@ -325,8 +326,13 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         batch_size: int = 128,
         num_workers: int = 0,
         pin_memory: bool = False,
+        train_transforms: Sequence[BatchTransform] | None = None,
+        eval_transforms: Sequence[BatchTransform] | None = None,
+        transform_seed: int = 0,
     ) -> None:
-        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory)
+        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory,
+                         train_transforms=train_transforms, eval_transforms=eval_transforms,
+                         transform_seed=transform_seed)
         self.save_hyperparameters()
         self.root = Path(root)
         self.val_files, self.test_files = list(val_files or []), list(test_files or [])

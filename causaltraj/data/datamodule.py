@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Sequence
+from typing import Any, Literal
 
 import lightning.pytorch as pl
+import torch
 from torch.utils.data import DataLoader, Dataset
 
-from causaltraj.data.batch import AGENT_FEATURES, SampleCollator
+from causaltraj.data.batch import AGENT_FEATURES, SampleCollator, SceneBatch
+from causaltraj.data.transforms import BatchTransform
 
 Split = Literal["train", "val", "test", "predict"]
 
@@ -20,13 +23,22 @@ class TrajectoryDataModule(pl.LightningDataModule):
         batch_size: samples per batch.
         num_workers: DataLoader worker processes.
         pin_memory: pin host memory (useful on GPU machines).
+        train_transforms: batch transforms applied while fitting (augmentation), in order.
+        eval_transforms: batch transforms applied in validation, test and predict (test-time
+            perturbations of the robustness protocol), in order.
+        transform_seed: seed of the transforms' random generator (one stream for training, one for
+            evaluation, each restarted at the start of every validation/test/predict run so that
+            every evaluation sees the same perturbations).
     """
 
     #: metadata every datamodule exposes, so configs and predictors can agree on input sizes
     agent_features: tuple[str, ...] = AGENT_FEATURES
     map_features: tuple[str, ...] | None = None
 
-    def __init__(self, batch_size: int = 64, num_workers: int = 0, pin_memory: bool = False) -> None:
+    def __init__(self, batch_size: int = 64, num_workers: int = 0, pin_memory: bool = False,
+                 train_transforms: Sequence[BatchTransform] | None = None,
+                 eval_transforms: Sequence[BatchTransform] | None = None,
+                 transform_seed: int = 0) -> None:
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
@@ -34,6 +46,10 @@ class TrajectoryDataModule(pl.LightningDataModule):
         self.num_workers = num_workers
         self.pin_memory = pin_memory
         self.datasets: dict[str, Dataset] = {}
+        self.train_transforms = list(train_transforms or [])
+        self.eval_transforms = list(eval_transforms or [])
+        self.transform_seed = transform_seed
+        self._generators: dict[str, tuple[tuple, torch.Generator]] = {}
 
     def build_dataset(self, split: Split) -> Dataset:
         raise NotImplementedError
@@ -52,6 +68,32 @@ class TrajectoryDataModule(pl.LightningDataModule):
             "fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("predict",)}
         for split in splits[stage]:
             self._dataset(split)
+        # feature names are known only now (some datamodules set them from their options)
+        for transform in (*self.train_transforms, *self.eval_transforms):
+            transform.bind(self.agent_features, self.map_features)
+
+    def _generator(self, stream: str) -> torch.Generator:
+        """The generator of ``stream``; the eval stream restarts whenever a new evaluation run begins
+        (a change of trainer function, stage, epoch or global step), so each run sees the same draws."""
+        key: tuple = (stream,)
+        if stream == "eval" and self.trainer is not None:
+            state = self.trainer.state
+            key = (stream, state.fn, state.stage, self.trainer.current_epoch, self.trainer.global_step)
+        if self._generators.get(stream, (None,))[0] != key:
+            self._generators[stream] = (key, torch.Generator().manual_seed(self.transform_seed + (stream == "eval")))
+        return self._generators[stream][1]
+
+    def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
+        if not isinstance(batch, SceneBatch):
+            return batch
+        training = self.trainer is not None and self.trainer.training
+        transforms = self.train_transforms if training else self.eval_transforms
+        if not transforms:
+            return batch
+        generator = self._generator("train" if training else "eval")
+        for transform in transforms:
+            batch = transform(batch, generator)
+        return batch
 
     def _loader(self, split: Split, shuffle: bool) -> DataLoader:
         return DataLoader(

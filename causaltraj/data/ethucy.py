@@ -38,6 +38,7 @@ from causaltraj.data.batch import (
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
 from causaltraj.data.text_table import read_table
+from causaltraj.data.transforms import BatchTransform
 
 COLUMNS: tuple[str, ...] = ("frame", "ped_id", "x", "y")
 SCENES: tuple[str, ...] = ("eth", "hotel", "univ", "zara1", "zara2")
@@ -180,8 +181,12 @@ class EthUcyDataModule(TrajectoryDataModule):
     def __init__(self, root: str = "../shared/data/ethucy", scene: str = "eth", history_steps: int = 8,
                  future_steps: int = 12, frame_step: int = 10, window_stride: int = 1,
                  max_neighbours: int | None = None, batch_size: int = 128,
-                 num_workers: int = 0, pin_memory: bool = False) -> None:
-        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory)
+                 num_workers: int = 0, pin_memory: bool = False,
+                 train_transforms: Sequence[BatchTransform] | None = None,
+                 eval_transforms: Sequence[BatchTransform] | None = None, transform_seed: int = 0) -> None:
+        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory,
+                         train_transforms=train_transforms, eval_transforms=eval_transforms,
+                         transform_seed=transform_seed)
         if scene not in SCENES:
             raise ValueError(f"EthUcyDataModule: scene must be one of {SCENES}, got {scene!r}")
         self.save_hyperparameters()

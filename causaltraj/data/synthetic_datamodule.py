@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -18,6 +19,7 @@ from causaltraj.data.synthetic import (
     SyntheticScenes,
     generate_scenes,
 )
+from causaltraj.data.transforms import BatchTransform
 
 
 class SyntheticTrajectoryDataset(Dataset):
@@ -107,8 +109,13 @@ class SyntheticDataModule(TrajectoryDataModule):
         batch_size: int = 64,
         num_workers: int = 0,
         pin_memory: bool = False,
+        train_transforms: Sequence[BatchTransform] | None = None,
+        eval_transforms: Sequence[BatchTransform] | None = None,
+        transform_seed: int = 0,
     ) -> None:
-        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory)
+        super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory,
+                         train_transforms=train_transforms, eval_transforms=eval_transforms,
+                         transform_seed=transform_seed)
         if test_split not in ("iid", "shifted"):
             raise ValueError(f"test_split must be 'iid' or 'shifted', got {test_split!r}")
         if train_domain not in ("source", "shifted"):
