@@ -27,7 +27,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from causaltraj.data.batch import AGENT_FEATURES, LateralManeuver, SceneBatch
+from causaltraj.data.batch import (
+    AGENT_FEATURES,
+    LateralManeuver,
+    SceneBatch,
+    agent_features_from_positions,
+)
 
 #: vector-valued feature pairs (first, second component) recognised by name
 VECTOR_PAIRS: tuple[tuple[str, str], ...] = (
@@ -205,3 +210,149 @@ def mirror_batch(batch: SceneBatch, flip: Tensor, agent_pairs: list[tuple[int, i
         mirrored = (_GRID_LANES - 1 - g // _GRID_ROWS) * _GRID_ROWS + g % _GRID_ROWS
         changes["neighbour_grid"] = torch.where(flip[:, None] & (g >= 0), mirrored, g)
     return batch.replace(**changes)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Test-time perturbations of the robustness protocol (paper Table 5) and their training counterparts
+
+
+def _agent_streams(batch: SceneBatch) -> tuple[Tensor, Tensor]:
+    """Target and neighbours as one agent axis: features ``B × (1 + N_a) × T_h × F_a``, mask
+    ``B × (1 + N_a) × T_h`` (slot 0 is the target)."""
+    feats = torch.cat([batch.target_history[:, None], batch.neighbour_history], 1)
+    mask = torch.cat([batch.target_history_mask[:, None], batch.neighbour_history_mask], 1)
+    return feats, mask.bool()
+
+
+def _split_streams(batch: SceneBatch, feats: Tensor, mask: Tensor) -> SceneBatch:
+    return batch.replace(target_history=feats[:, 0], target_history_mask=mask[:, 0],
+                         neighbour_history=feats[:, 1:], neighbour_history_mask=mask[:, 1:])
+
+
+def curvature_sigma(xy: Tensor, mask: Tensor, alpha: float, delta: int = 1) -> Tensor:
+    """Per-step noise scale of the curvature-scaled observation noise (paper eq. in Sec. 4, after
+    Bagi et al. 2023): ``σ_t = α (γ_t + 1)``, ``γ_t = |v_{t+δ} − v_t|²`` with per-step displacements
+    ``v_t = p_{t+1} − p_t`` (metres per step, as the paper defines ẋ_t = x_{t+1} − x_t).
+
+    Args:
+        xy: ``... × T × 2`` positions (m).
+        mask: ``... × T`` bool, valid steps.
+        alpha: noise magnitude α (m).
+        delta: step offset δ ≥ 1.
+
+    Returns:
+        ``... × T`` σ_t (m), 0 at invalid steps. ``v_t`` exists for ``t ≤ T − 2`` where steps t and
+        t + 1 are both valid; the index ``t + δ`` (and ``t`` itself at the last step) is clamped to the
+        last displacement, and where either displacement is missing γ_t = 0 (σ_t = α).
+    """
+    if delta < 1:
+        raise ValueError(f"curvature_sigma: delta must be >= 1, got {delta}")
+    t = xy.shape[-2]
+    if t < 2:
+        return alpha * mask.to(xy.dtype)
+    vel = xy[..., 1:, :] - xy[..., :-1, :]  # ... × (T−1) × 2
+    vel_ok = mask[..., 1:] & mask[..., :-1]
+    idx = torch.arange(t, device=xy.device).clamp(max=t - 2)
+    idx_next = (torch.arange(t, device=xy.device) + delta).clamp(max=t - 2)
+    dv = vel[..., idx_next, :] - vel[..., idx, :]
+    ok = vel_ok[..., idx_next] & vel_ok[..., idx]
+    gamma = torch.where(ok, (dv ** 2).sum(-1), torch.zeros_like(dv[..., 0]))
+    return alpha * (gamma + 1) * mask.to(xy.dtype)
+
+
+def _estimate_dt(feats: Tensor, mask: Tensor, vel_cols: tuple[int, int]) -> float:
+    """Least-squares step length (s) relating position differences to the velocity columns,
+    ``dt = Σ|Δp|² / Σ Δp·v`` over consecutive valid steps (backward differences, as
+    :func:`~causaltraj.data.batch.agent_features_from_positions` computes them)."""
+    dp = feats[..., 1:, :2] - feats[..., :-1, :2]
+    v = feats[..., 1:, list(vel_cols)]
+    ok = (mask[..., 1:] & mask[..., :-1]).unsqueeze(-1)
+    num, den = float((dp * dp * ok).sum()), float((dp * v * ok).sum())
+    if den <= 1e-9 or num <= 0:
+        raise ValueError("CurvatureNoise: cannot infer dt from the batch (no motion between valid steps); "
+                         "give dt explicitly")
+    return num / den
+
+
+class CurvatureNoise(BatchTransform):
+    """Gaussian observation noise whose scale grows with the path's curvature (robustness protocol).
+
+    Every observed step of the target and of every neighbour gets independent noise
+    ``N(0, σ_t² I₂)`` on its position, ``σ_t`` from :func:`curvature_sigma` computed on the clean
+    positions of that agent (the target's last observed step included: the ground truth stays in the
+    clean frame, as a perception error would leave the true future unchanged). Invalid (padded) steps
+    stay zero. The paper uses α ∈ {1, 2} as a training augmentation and α ∈ {8, 16} at test, with
+    positions in metres; note that this makes σ_t ≥ α metres.
+
+    Derived kinematics are *recomputed consistently*: the canonical features are linear in the
+    positions, so the ``vx, vy`` / ``ax, ay`` columns (found by name) receive
+    :func:`~causaltraj.data.batch.agent_features_from_positions` of the noise itself, i.e. they equal
+    the features a reader would derive from the noisy positions. Other columns are left unchanged.
+
+    Args:
+        alpha: noise magnitude α (m); 0 leaves the batch unchanged.
+        delta: the step offset δ of the curvature term.
+        dt: step length (s) for the derived velocity/acceleration columns; ``None`` estimates it from
+            each batch (:func:`_estimate_dt`). Unused when the features have no velocity columns.
+    """
+
+    def __init__(self, alpha: float = 8.0, delta: int = 1, dt: float | None = None) -> None:
+        super().__init__()
+        if alpha < 0 or delta < 1 or (dt is not None and dt <= 0):
+            raise ValueError(f"CurvatureNoise: need alpha >= 0, delta >= 1, dt > 0; got {alpha}, {delta}, {dt}")
+        self.alpha, self.delta, self.dt = float(alpha), int(delta), dt
+
+    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
+        if self.alpha == 0:
+            return batch
+        feats, mask = _agent_streams(batch)
+        sigma = curvature_sigma(feats[..., :2], mask, self.alpha, self.delta)
+        noise = torch.randn(feats.shape[:-1] + (2,), generator=generator).to(feats) * sigma.unsqueeze(-1)
+        out = feats.clone()
+        out[..., :2] = feats[..., :2] + noise
+        index = {name: i for i, name in enumerate(self.agent_features)}
+        if "vx" in index and "vy" in index:
+            dt = self.dt if self.dt is not None else _estimate_dt(feats, mask, (index["vx"], index["vy"]))
+            derived = agent_features_from_positions(noise, mask, dt)  # x, y, vx, vy, ax, ay of the noise
+            for k, name in enumerate(("vx", "vy", "ax", "ay")):
+                if name in index:
+                    out[..., index[name]] = feats[..., index[name]] + derived[..., 2 + k]
+        return _split_streams(batch, out * mask.unsqueeze(-1), mask)
+
+
+class DropFrames(BatchTransform):
+    """Remove a share of every agent's observed history frames: features zero-filled, mask ``False``.
+
+    For each agent (target and each neighbour independently) ``k = round(fraction · n)`` of its ``n``
+    observed frames are removed, chosen uniformly among all observed frames *except its last
+    observed one* (for the target that frame defines the coordinate frame; keeping every agent's last
+    frame also keeps neighbour slots occupied), so ``k ≤ n − 1``. The remaining frames keep their
+    features (derived velocities are those of the complete track, as a tracker that bridges gaps would
+    report them).
+
+    Args:
+        fraction: share of observed frames to remove, in [0, 1).
+    """
+
+    def __init__(self, fraction: float = 0.2) -> None:
+        super().__init__()
+        if not 0 <= fraction < 1:
+            raise ValueError(f"DropFrames: fraction must be in [0, 1), got {fraction}")
+        self.fraction = float(fraction)
+
+    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
+        if self.fraction == 0:
+            return batch
+        feats, mask = _agent_streams(batch)
+        t = mask.shape[-1]
+        steps = torch.arange(t, device=mask.device)
+        last = torch.where(mask, steps, -1).amax(-1, keepdim=True)  # last observed frame (−1: none)
+        candidate = mask & (steps != last)
+        n_obs = mask.sum(-1, keepdim=True)
+        k = torch.minimum(torch.round(self.fraction * n_obs.to(torch.float64)).long(), (n_obs - 1).clamp(min=0))
+        scores = torch.rand(mask.shape, generator=generator).to(mask.device)
+        scores = torch.where(candidate, scores, torch.full_like(scores, 2.0))  # non-candidates rank last
+        rank = scores.argsort(-1).argsort(-1)
+        drop = candidate & (rank < k)
+        kept = mask & ~drop
+        return _split_streams(batch, feats * kept.unsqueeze(-1).to(feats.dtype), kept)
