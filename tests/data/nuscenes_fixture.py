@@ -30,9 +30,9 @@ import json
 import math
 from pathlib import Path
 
-from PIL import Image
 from nuscenes.map_expansion.arcline_path_utils import pose_at_length
 from nuscenes.utils.splits import create_splits_scenes
+from PIL import Image
 
 VERSION = "v1.0-mini"
 LOCATIONS = ("singapore-onenorth", "singapore-hollandvillage", "singapore-queenstown", "boston-seaport")
@@ -93,7 +93,7 @@ CONNECTORS = ("CE", "CL")
 def write_map(root: Path, location: str) -> Path:
     """``maps/expansion/<location>.json`` (map version 1.3) with the lanes described above."""
     bx, by = BASES[location]
-    t = lambda *p: token(location, *p)  # noqa: E731
+    t = lambda *p: token(location, *p)
     nodes, polygons, lines = [], [], []
 
     def polygon(name: str, corners: list[tuple[float, float]]) -> str:
