@@ -30,6 +30,8 @@ from pathlib import Path
 
 import torch
 
+from causaltraj.eval.tables import atomic_write_text as _atomic_write
+
 
 @dataclass
 class RunResult:
@@ -82,6 +84,32 @@ def parse_run(spec: str) -> tuple[str, str, list[str]]:
     return parts[0], parts[1], parts[2].split()
 
 
+def fit_or_load(cli, name: str, out_dir: Path, ckpt: str | None) -> tuple[str | None, float]:
+    """Train the CLI's task unless ``ckpt`` is given; checkpoints go to ``out_dir/name/checkpoints``
+    (never the config's own run directory). Returns (checkpoint to evaluate, fit seconds)."""
+    trainer = cli.trainer
+    for cb in trainer.checkpoint_callbacks:
+        cb.dirpath = str(out_dir / name / "checkpoints")
+    start = time.perf_counter()
+    if ckpt is None:
+        trainer.fit(cli.model, datamodule=cli.datamodule)
+        ckpt = getattr(trainer.checkpoint_callback, "best_model_path", None) or None
+    return ckpt, time.perf_counter() - start
+
+
+def evaluate_test(cli, ckpt: str | None) -> dict[str, float]:
+    """One ``trainer.test`` run of the CLI's task and datamodule as they are now: ``test/`` metrics
+    (prefix removed, the loss left out)."""
+    out = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt, verbose=False)[0]
+    return {k.removeprefix("test/"): float(v) for k, v in out.items() if k != "test/loss"}
+
+
+def failure_message(exc: BaseException) -> str:
+    """One line for a table cell, after printing the traceback."""
+    traceback.print_exc()
+    return f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+
+
 def run_config(spec: str, splits: list[str], split_arg: str, seed: int, overrides: list[str],
                ckpt: str | None, latency_repeats: int, out_dir: Path) -> list[RunResult]:
     name, config, own = parse_run(spec)
@@ -89,15 +117,8 @@ def run_config(spec: str, splits: list[str], split_arg: str, seed: int, override
     results = [RunResult(name, config, s) for s in splits]
     try:
         cli = _build(config, seed, overrides)
-        task, dm, trainer = cli.model, cli.datamodule, cli.trainer
-        for cb in trainer.checkpoint_callbacks:  # never overwrite the config's own run directory
-            cb.dirpath = str(out_dir / name / "checkpoints")
-        start = time.perf_counter()
-        if ckpt is None:
-            trainer.fit(task, datamodule=dm)
-            cb = trainer.checkpoint_callback
-            ckpt = getattr(cb, "best_model_path", None) or None
-        fit_seconds = time.perf_counter() - start
+        task, dm = cli.model, cli.datamodule
+        ckpt, fit_seconds = fit_or_load(cli, name, out_dir, ckpt)
         params = sum(p.numel() for p in task.model.parameters())  # frozen parts run at inference too
         if not hasattr(dm, split_arg):
             raise ValueError(f"{type(dm).__name__} has no attribute {split_arg!r} to select the test split "
@@ -106,14 +127,12 @@ def run_config(spec: str, splits: list[str], split_arg: str, seed: int, override
         for r in results:
             setattr(dm, split_arg, r.split)
             dm.datasets.pop("test", None)  # rebuilt for the new split (the datamodule validates the value)
-            out = trainer.test(task, datamodule=dm, ckpt_path=ckpt, verbose=False)[0]
-            r.metrics = {k.removeprefix("test/"): float(v) for k, v in out.items() if k != "test/loss"}
+            r.metrics = evaluate_test(cli, ckpt)
             if latency is None:  # on the CPU, where trainer.test leaves the model; once per config
                 latency = _latency_ms(task.model.cpu(), dm, latency_repeats)
             r.params, r.fit_seconds, r.latency_ms = params, fit_seconds, latency
-    except Exception as exc:  # a failed run is a row of the table, not a crash of the comparison
-        message = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
-        traceback.print_exc()
+    except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not a crash
+        message = failure_message(exc)
         for r in results:
             r.error = message
     return results
@@ -172,13 +191,6 @@ def write_tables(results: list[RunResult], out_dir: Path, primary: str,
                              r.latency_ms or "", r.fit_seconds or "", "" if change is None else change, r.error or ""])
     os.replace(tmp, csv_path)
     return md_path, csv_path
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,74 @@
+"""``causaltraj eval robustness`` on tiny data: table shape and values against a direct computation."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+import torch
+
+from causaltraj.cli import main
+from causaltraj.data.synthetic_datamodule import SyntheticDataModule
+from causaltraj.data.transforms import CurvatureNoise, DropFrames
+from causaltraj.eval.robustness import parse_condition
+from causaltraj.metrics.functional import min_ade, min_fde
+from causaltraj.tasks.trajectory import TrajectoryTask
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+DATA = ["--data.num_train", "64", "--data.num_val", "32", "--data.num_test", "40", "--data.batch_size", "16"]
+TINY = ["--", *DATA, "--trainer.limit_train_batches", "2", "--trainer.enable_progress_bar", "false"]
+
+
+def _direct(ckpt: Path, transform) -> tuple[float, float]:
+    """minADE_5 / minFDE_5 over the test split, perturbing batch after batch with the datamodule's
+    eval stream (seed transform_seed + 1), computed here with the functional metrics."""
+    task = TrajectoryTask.load_from_checkpoint(str(ckpt), map_location="cpu").eval()
+    dm = SyntheticDataModule(num_train=64, num_val=32, num_test=40, batch_size=16)
+    dm.setup("test")
+    generator = torch.Generator().manual_seed(dm.transform_seed + 1)
+    ade, fde = [], []
+    with torch.no_grad():
+        for batch in dm.test_dataloader():
+            if transform is not None:
+                batch = transform.bind(dm.agent_features, dm.map_features)(batch, generator)
+            pred = task.model(batch)
+            ade.append(min_ade(pred.trajectories, batch.future, batch.future_mask, pred.probs, k=5))
+            fde.append(min_fde(pred.trajectories, batch.future, batch.future_mask, pred.probs, k=5))
+    return float(torch.cat(ade).mean()), float(torch.cat(fde).mean())
+
+
+def test_robustness_table_matches_direct_evaluation(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "rob"
+    code = main(["eval", "robustness", "--configs", str(CONFIGS / "gru.yaml"), str(tmp_path / "missing.yaml"),
+                 "--max-epochs", "1", "--out", str(out), *TINY])
+    assert code == 0
+    rows = list(csv.DictReader((out / "robustness.csv").open()))
+    assert [(r["model"], r["condition"]) for r in rows] == [
+        (m, c) for m in ("gru", "missing") for c in ("clean", "noise:8", "noise:16", "drop:0.2", "drop:0.4")]
+    ok = {r["condition"]: r for r in rows if r["model"] == "gru"}
+    assert all(not r["error"] for r in ok.values()) and all(r["error"] for r in rows if r["model"] == "missing")
+    ckpt = out / "gru" / "checkpoints" / "best.ckpt"
+    transforms = {"clean": None, "noise:16": CurvatureNoise(16.0, dt=0.5), "drop:0.4": DropFrames(0.4)}
+    for cond, transform in transforms.items():
+        ade, fde = _direct(ckpt, transform)
+        assert float(ok[cond]["minADE_5"]) == pytest.approx(ade, rel=1e-5), cond
+        assert float(ok[cond]["minFDE_5"]) == pytest.approx(fde, rel=1e-5), cond
+    # metres of noise hurt; larger α hurts more
+    ade = {c: float(r["minADE_5"]) for c, r in ok.items()}
+    assert ade["clean"] < ade["noise:8"] < ade["noise:16"]
+    md = (out / "robustness.md").read_text()
+    assert "| model | clean | noise α=8 | noise α=16 | drop 20 % | drop 40 % |" in md
+    assert f"| gru | {float(ok['clean']['minADE_5']):.3f}/{float(ok['clean']['minFDE_5']):.3f} |" in md
+    assert "change of minADE_5 against clean" in md and "| missing | error |" in md
+
+
+def test_conditions_parse_and_reject_nonsense():
+    assert parse_condition("clean").transform is None
+    assert isinstance(parse_condition("noise:8").transform, CurvatureNoise)
+    drop = parse_condition("drop:0.4")
+    assert isinstance(drop.transform, DropFrames) and drop.transform.fraction == 0.4 and drop.label == "drop 40 %"
+    for bad in ("noise", "drop:1.5", "blur:3", "clean:1"):
+        with pytest.raises(ValueError, match="condition"):
+            parse_condition(bad)
