@@ -1,0 +1,302 @@
+"""``causaltraj eval generalisation``: train on each domain, test on every domain (paper Figure 4).
+
+For each model config and each training domain ``d`` the model is trained on ``d`` (or loaded with
+``--ckpts d=PATH``) and tested on every domain ``e``; the matrix entry (d, e) is the test metric. The
+diagonal is the in-domain test. Beside the matrix, two-sample Kolmogorov–Smirnov statistics compare
+the domains' test splits on behaviour features (target speed at the last observed step, distance
+travelled over the future, mean absolute heading change of the future), as the paper does to show
+that its regions differ.
+
+How domains are selected:
+
+* the synthetic benchmark (``SyntheticDataModule``, default domains ``source shifted``): training
+  on ``d`` sets ``train_domain = d``; testing on ``e`` uses ``test_split = iid`` when ``e == d``,
+  else ``shifted`` (the test scenes of a domain are the same whichever domain was trained on);
+* any other datamodule: ``--train-attr A --test-attr B`` name its attributes; training on ``d`` sets
+  ``A = d`` and testing on ``e`` sets ``B = e`` (e.g. a nuScenes datamodule's region). For ETH/UCY,
+  ``--train-attr scene --test-attr scene --domains eth hotel univ zara1 zara2`` gives the
+  leave-one-scene-out matrix: row d is the model trained *without* scene d, column e its test on
+  scene e's test file (so off-diagonal cells are scenes seen in training, the diagonal is the
+  standard held-out result).
+
+Writes ``generalisation.md`` / ``generalisation.csv`` (one row per model × train × test domain, every
+metric), ``domain_ks.csv`` and ``generalisation.png`` (one heatmap per model). Example::
+
+    causaltraj eval generalisation --configs configs/synthetic/gru.yaml --max-epochs 4 \\
+        --out runs/eval/generalisation
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from causaltraj.eval.compare import _build, evaluate_test, failure_message, fit_or_load, parse_run
+from causaltraj.eval.tables import (
+    atomic_write_bytes,
+    atomic_write_text,
+    fmt,
+    markdown_table,
+    write_csv,
+)
+
+
+class SyntheticDomains:
+    """Domain selection of :class:`~causaltraj.data.synthetic_datamodule.SyntheticDataModule`."""
+
+    default = ("source", "shifted")
+
+    def train_on(self, dm, domain: str) -> None:
+        dm.train_domain = domain
+        dm.datasets.clear()
+
+    def test_on(self, dm, train: str, test: str) -> None:
+        dm.train_domain = train
+        dm.test_split = "iid" if test == train else "shifted"
+        if dm.domain_of("test") != test:
+            raise ValueError(f"synthetic benchmark: cannot test on domain {test!r} (domains: source, shifted)")
+        dm.datasets.pop("test", None)
+
+
+class AttributeDomains:
+    """Domains selected by datamodule attributes: ``train_attr`` before fitting, ``test_attr`` before
+    each test (the test dataset is rebuilt)."""
+
+    default: tuple[str, ...] = ()
+
+    def __init__(self, train_attr: str, test_attr: str) -> None:
+        self.train_attr, self.test_attr = train_attr, test_attr
+
+    def _set(self, dm, attr: str, value: str) -> None:
+        if not hasattr(dm, attr):
+            raise ValueError(f"{type(dm).__name__} has no attribute {attr!r} to select a domain")
+        setattr(dm, attr, value)
+
+    def train_on(self, dm, domain: str) -> None:
+        self._set(dm, self.train_attr, domain)
+        dm.datasets.clear()
+
+    def test_on(self, dm, train: str, test: str) -> None:
+        self._set(dm, self.test_attr, test)
+        dm.datasets.pop("test", None)
+
+
+def domain_adapter(dm, train_attr: str | None, test_attr: str | None):
+    if train_attr or test_attr:
+        return AttributeDomains(train_attr or test_attr, test_attr or train_attr)
+    from causaltraj.data.synthetic_datamodule import SyntheticDataModule
+
+    if isinstance(dm, SyntheticDataModule):
+        return SyntheticDomains()
+    raise ValueError(f"{type(dm).__name__}: name the attributes that select domains with --train-attr/--test-attr")
+
+
+@dataclass
+class Cell:
+    model: str
+    train: str
+    test: str
+    metrics: dict[str, float] = field(default_factory=dict)
+    error: str | None = None
+
+
+def run_model(spec: str, domains: list[str], seed: int, overrides: list[str], ckpts: dict[str, str],
+              out_dir: Path, train_attr: str | None, test_attr: str | None) -> list[Cell]:
+    """The matrix of one model: train on each domain (fresh model each time), test on every domain."""
+    name, config, own = parse_run(spec)
+    cells: list[Cell] = []
+    for train in domains:
+        row = [Cell(name, train, test) for test in domains]
+        cells += row
+        try:
+            cli = _build(config, seed, [*own, *overrides])
+            adapter = domain_adapter(cli.datamodule, train_attr, test_attr)
+            adapter.train_on(cli.datamodule, train)
+            ckpt, _ = fit_or_load(cli, f"{name}_{train}", out_dir, ckpts.get(train))
+            for cell in row:
+                try:
+                    adapter.test_on(cli.datamodule, train, cell.test)
+                    cell.metrics = evaluate_test(cli, ckpt)
+                except Exception as exc:  # noqa: BLE001 - one failed cell is one error cell
+                    cell.error = failure_message(exc)
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a failed training is a row of errors
+            message = failure_message(exc)
+            for cell in row:
+                cell.error = cell.error or message
+    return cells
+
+
+# ---- domain statistics
+
+
+def behaviour_features(dm, split: str = "test") -> dict[str, np.ndarray]:
+    """Per-sample behaviour features of a datamodule's split (its loader, no transforms):
+    ``speed`` (m/s, target at the last observed step, from the ``vx, vy`` columns or the last
+    displacement / 1 step), ``travel`` (m, distance from the origin to the last valid future
+    point) and ``turn`` (rad, mean absolute heading change between future steps)."""
+    dm.setup("test" if split == "test" else "validate")
+    loader = dm.test_dataloader() if split == "test" else dm.val_dataloader()
+    names = list(dm.agent_features)
+    out: dict[str, list[np.ndarray]] = {"speed": [], "travel": [], "turn": []}
+    for batch in loader:
+        hist = batch.target_history
+        if "vx" in names and "vy" in names:
+            v = hist[:, -1, [names.index("vx"), names.index("vy")]]
+        else:
+            v = hist[:, -1, :2] - hist[:, -2, :2]
+        fut, mask = batch.future, batch.future_mask
+        last = (mask.long().cumsum(1) == mask.long().sum(1, keepdim=True)) & mask
+        end = (fut * last.unsqueeze(-1)).sum(1)
+        step = torch.diff(torch.cat([fut.new_zeros(fut.shape[0], 1, 2), fut], 1), dim=1)
+        ang = torch.atan2(step[..., 1], step[..., 0])
+        dang = torch.remainder(torch.diff(ang, dim=1) + torch.pi, 2 * torch.pi) - torch.pi
+        ok = mask[:, 1:] & mask[:, :-1] & (step[:, 1:].norm(dim=-1) > 0.1) & (step[:, :-1].norm(dim=-1) > 0.1)
+        turn = (dang.abs() * ok).sum(1) / ok.sum(1).clamp(min=1)
+        out["speed"].append(v.norm(dim=-1).numpy())
+        out["travel"].append(end.norm(dim=-1).numpy())
+        out["turn"].append(turn.numpy())
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def ks_table(features: dict[str, dict[str, np.ndarray]]) -> list[list[object]]:
+    """Rows (domain a, domain b, feature, KS statistic, p-value) for every pair of domains."""
+    from scipy.stats import ks_2samp
+
+    rows: list[list[object]] = []
+    for a, b in itertools.combinations(list(features), 2):
+        for feat in features[a]:
+            res = ks_2samp(features[a][feat], features[b][feat])
+            rows.append([a, b, feat, float(res.statistic), float(res.pvalue)])
+    return rows
+
+
+def domain_ks(spec: str, domains: list[str], seed: int, overrides: list[str], train_attr: str | None,
+              test_attr: str | None) -> list[list[object]]:
+    _name, config, own = parse_run(spec)
+    cli = _build(config, seed, [*own, *overrides])
+    dm = cli.datamodule
+    adapter = domain_adapter(dm, train_attr, test_attr)
+    feats = {}
+    for d in domains:
+        adapter.train_on(dm, d)
+        adapter.test_on(dm, d, d)
+        feats[d] = behaviour_features(dm)
+    return ks_table(feats)
+
+
+# ---- outputs
+
+
+def matrix(cells: list[Cell], model: str, domains: list[str], metric: str) -> np.ndarray:
+    """``len(domains) × len(domains)`` values of ``metric`` (rows: train, columns: test; NaN = missing)."""
+    m = np.full((len(domains), len(domains)), np.nan)
+    for c in cells:
+        if c.model == model and metric in c.metrics:
+            m[domains.index(c.train), domains.index(c.test)] = c.metrics[metric]
+    return m
+
+
+def heatmap_png(cells: list[Cell], domains: list[str], metric: str) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = list(dict.fromkeys(c.model for c in cells))
+    n = len(domains)
+    fig, axes = plt.subplots(1, len(models), figsize=(1.2 + 1.3 * n * len(models), 1.0 + 1.1 * n), squeeze=False)
+    for ax, model in zip(axes[0], models, strict=True):
+        m = matrix(cells, model, domains, metric)
+        im = ax.imshow(m, cmap="viridis_r")
+        for (i, j), v in np.ndenumerate(m):
+            ax.text(j, i, "—" if np.isnan(v) else f"{v:.2f}", ha="center", va="center",
+                    color="white" if np.isfinite(v) and v > np.nanmean(m) else "black", fontsize=9)
+        ax.set_xticks(range(n), domains, rotation=30)
+        ax.set_yticks(range(n), domains)
+        ax.set_xlabel("test domain")
+        ax.set_ylabel("train domain")
+        ax.set_title(f"{model}: {metric}")
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: list[list[object]],
+                  out_dir: Path) -> dict[str, Path]:
+    models = list(dict.fromkeys(c.model for c in cells))
+    md: list[str] = []
+    for model in models:
+        m = matrix(cells, model, domains, metric)
+        rows = [[f"train {d}", *[fmt(None if np.isnan(v) else float(v)) for v in m[i]]] for i, d in enumerate(domains)]
+        md += [f"{model}: {metric}, rows = training domain, columns = test domain", "",
+               markdown_table(["", *[f"test {d}" for d in domains]], rows), ""]
+        diag = np.diag(m)
+        off = m[~np.eye(len(domains), dtype=bool)]
+        if np.isfinite(diag).all() and off.size and np.isfinite(off).all():
+            md += [(f"mean in-domain {diag.mean():.3f}, mean cross-domain {off.mean():.3f} "
+                   f"({100 * (off.mean() / diag.mean() - 1):+.1f} %)"), ""]
+    if ks_rows:
+        md += ["Kolmogorov–Smirnov two-sample tests between the domains' test splits", "",
+               markdown_table(["domain a", "domain b", "feature", "KS statistic", "p-value"],
+                              [[a, b, f, f"{s:.3f}", f"{p:.2g}"] for a, b, f, s, p in ks_rows]), ""]
+    errors = [f"- {c.model} train {c.train} / test {c.test}: {c.error}" for c in cells if c.error]
+    if errors:
+        md += ["errors:", *errors, ""]
+    names = sorted({k for c in cells for k in c.metrics})
+    paths = {
+        "md": atomic_write_text(out_dir / "generalisation.md", "\n".join(md)),
+        "csv": write_csv(out_dir / "generalisation.csv", ["model", "train_domain", "test_domain", *names, "error"],
+                         [[c.model, c.train, c.test, *[c.metrics.get(k) for k in names], c.error] for c in cells]),
+    }
+    if ks_rows:
+        paths["ks"] = write_csv(out_dir / "domain_ks.csv", ["domain_a", "domain_b", "feature", "ks_statistic",
+                                                            "p_value"], ks_rows)
+    if any(c.metrics for c in cells):
+        paths["png"] = atomic_write_bytes(out_dir / "generalisation.png", heatmap_png(cells, domains, metric))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="causaltraj eval generalisation", description=__doc__.split("\n")[0])
+    parser.add_argument("--configs", nargs="+", required=True, help="configs or NAME::CONFIG::OVERRIDES specs")
+    parser.add_argument("--domains", nargs="+", default=None, help="default: source shifted (synthetic)")
+    parser.add_argument("--train-attr", default=None, help="datamodule attribute selecting the training domain")
+    parser.add_argument("--test-attr", default=None, help="datamodule attribute selecting the test domain")
+    parser.add_argument("--ckpts", nargs="*", default=[], metavar="DOMAIN=PATH",
+                        help="checkpoints trained on a domain (one config only); other domains are trained")
+    parser.add_argument("--metric", default="minADE_5", help="metric of the matrix and heatmap")
+    parser.add_argument("--no-ks", action="store_true", help="skip the Kolmogorov–Smirnov statistics")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-epochs", type=int, default=None)
+    parser.add_argument("--out", default="runs/eval/generalisation")
+    parser.add_argument("overrides", nargs="*", help="extra CLI overrides for every config, after --")
+    args = parser.parse_args(argv)
+    ckpts = dict(p.split("=", 1) for p in args.ckpts)
+    if ckpts and len(args.configs) != 1:
+        parser.error("--ckpts applies to a single config")
+    domains = args.domains or list(SyntheticDomains.default)
+    if len(domains) < 2:
+        parser.error("need at least two domains")
+    overrides = list(args.overrides)
+    if args.max_epochs is not None:
+        overrides += ["--trainer.max_epochs", str(args.max_epochs)]
+    out = Path(args.out)
+    cells: list[Cell] = []
+    for i, spec in enumerate(args.configs):
+        print(f"[generalisation] {i + 1}/{len(args.configs)}: {spec}", flush=True)
+        cells += run_model(spec, domains, args.seed, overrides, ckpts, out, args.train_attr, args.test_attr)
+    ks_rows = [] if args.no_ks else domain_ks(args.configs[0], domains, args.seed, list(args.overrides),
+                                              args.train_attr, args.test_attr)
+    paths = write_outputs(cells, domains, args.metric, ks_rows, out)
+    print(paths["md"].read_text())
+    print(f"[generalisation] wrote {', '.join(str(p) for p in paths.values())}")
+    return 1 if all(c.error for c in cells) else 0

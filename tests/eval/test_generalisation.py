@@ -1,0 +1,73 @@
+"""``causaltraj eval generalisation`` on tiny data: the matrix against direct test runs."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from scipy.stats import ks_2samp
+
+from causaltraj.cli import main
+from causaltraj.data.synthetic_datamodule import SyntheticDataModule
+from causaltraj.eval.generalisation import behaviour_features, ks_table
+from causaltraj.metrics.functional import min_ade
+from causaltraj.tasks.trajectory import TrajectoryTask
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+SIZES = {"num_train": 64, "num_val": 32, "num_test": 48, "batch_size": 16}
+TINY = ["--", *[a for k, v in SIZES.items() for a in (f"--data.{k}", str(v))],
+        "--trainer.limit_train_batches", "2", "--trainer.enable_progress_bar", "false"]
+
+
+def _direct_min_ade(ckpt: Path, train: str, test_split: str) -> float:
+    task = TrajectoryTask.load_from_checkpoint(str(ckpt), map_location="cpu").eval()
+    dm = SyntheticDataModule(train_domain=train, test_split=test_split, **SIZES)
+    dm.setup("test")
+    with torch.no_grad():
+        values = [min_ade((p := task.model(b)).trajectories, b.future, b.future_mask, p.probs, k=5)
+                  for b in dm.test_dataloader()]
+    return float(torch.cat(values).mean())
+
+
+def test_generalisation_matrix_diagonal_is_the_in_domain_test(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "gen"
+    assert main(["eval", "generalisation", "--configs", str(CONFIGS / "gru.yaml"), "--max-epochs", "1",
+                 "--out", str(out), *TINY]) == 0
+    rows = list(csv.DictReader((out / "generalisation.csv").open()))
+    assert [(r["model"], r["train_domain"], r["test_domain"]) for r in rows] == [
+        ("gru", "source", "source"), ("gru", "source", "shifted"),
+        ("gru", "shifted", "source"), ("gru", "shifted", "shifted")]
+    cell = {(r["train_domain"], r["test_domain"]): float(r["minADE_5"]) for r in rows}
+    for train in ("source", "shifted"):
+        ckpt = out / f"gru_{train}" / "checkpoints" / "best.ckpt"
+        other = "shifted" if train == "source" else "source"
+        assert cell[(train, train)] == pytest.approx(_direct_min_ade(ckpt, train, "iid"), rel=1e-5)
+        assert cell[(train, other)] == pytest.approx(_direct_min_ade(ckpt, train, "shifted"), rel=1e-5)
+    md = (out / "generalisation.md").read_text()
+    assert "| train source | " + f"{cell[('source', 'source')]:.3f} | {cell[('source', 'shifted')]:.3f} |" in md
+    png = (out / "generalisation.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) < 200_000
+    ks = list(csv.DictReader((out / "domain_ks.csv").open()))
+    assert {r["feature"] for r in ks} == {"speed", "travel", "turn"} and len(ks) == 3
+
+
+def test_ks_statistics_match_scipy_on_the_features():
+    feats = {}
+    for domain in ("source", "shifted"):
+        dm = SyntheticDataModule(train_domain=domain, test_split="iid", **SIZES)
+        feats[domain] = behaviour_features(dm)
+        # speed is the norm of the last observed velocity, computed here without the loader
+        ds = dm.datasets["test"]
+        speeds = np.array([float(ds[i].target_history[-1, 2:4].norm()) for i in range(len(ds))])
+        np.testing.assert_allclose(feats[domain]["speed"], speeds, rtol=1e-6)
+    rows = ks_table(feats)
+    for a, b, feature, stat, p in rows:
+        ref = ks_2samp(feats[a][feature], feats[b][feature])
+        assert stat == pytest.approx(ref.statistic) and p == pytest.approx(ref.pvalue)
+    # the shifted domain has lower speed limits: its speeds differ significantly
+    speed = next(r for r in rows if r[2] == "speed")
+    assert speed[3] > 0.2
