@@ -2,17 +2,68 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any, Literal
 
 import lightning.pytorch as pl
 import torch
 from torch.utils.data import DataLoader, Dataset
+from torch.utils.data.distributed import DistributedSampler
 
 from causaltraj.data.batch import AGENT_FEATURES, SampleCollator, SceneBatch
 from causaltraj.data.transforms import BatchTransform
 
 Split = Literal["train", "val", "test", "predict"]
+
+
+class EvenUnrepeatedDistributedSampler(DistributedSampler):
+    """Evaluation sampler for multi-process runs: yields *batches* (lists of dataset indices) of
+    this rank's share, such that every sample of the dataset appears exactly once over all ranks
+    (no padding by repetition, no dropping) and every rank yields the same number of batches.
+
+    Rank ``r`` of ``W`` gets indices ``r, r + W, r + 2W, ...`` (``⌊N/W⌋`` or ``⌈N/W⌉`` of them) and
+    splits them into ``k = min(⌈⌈N/W⌉ / batch_size⌉, ⌊N/W⌋)`` near-equal batches, so batches hold
+    at most ``batch_size`` samples (one more only when ``batch_size == 1`` and W does not divide N).
+    It subclasses ``DistributedSampler`` so that Lightning keeps it instead of injecting its own
+    (which pads the evaluation set by repeating samples).
+
+    Args:
+        dataset: a sized map-style dataset.
+        batch_size: the loader's batch size.
+        num_replicas, rank: world size and this process's global rank.
+    """
+
+    def __init__(self, dataset: Dataset, batch_size: int, num_replicas: int, rank: int) -> None:
+        super().__init__(dataset, num_replicas=num_replicas, rank=rank, shuffle=False, drop_last=False)
+        n = len(dataset)  # type: ignore[arg-type]
+        if n < num_replicas:
+            raise ValueError(f"evaluation set of {n} samples is smaller than the {num_replicas} processes: "
+                             "every process needs at least one sample (use fewer devices)")
+        self.batch_size = batch_size
+        self.num_batches = min(math.ceil(math.ceil(n / num_replicas) / batch_size), n // num_replicas)
+        self.num_samples = len(range(rank, n, num_replicas))
+        self.total_size = n
+
+    def __iter__(self):
+        own = torch.arange(self.rank, self.total_size, self.num_replicas)
+        return iter([chunk.tolist() for chunk in own.tensor_split(self.num_batches)])
+
+    def __len__(self) -> int:
+        return self.num_batches
+
+
+class _IndexedBatches(Dataset):
+    """``dataset[[i, j, ...]]`` → ``[dataset[i], dataset[j], ...]`` (for a sampler that yields batches)."""
+
+    def __init__(self, dataset: Dataset) -> None:
+        self.dataset = dataset
+
+    def __len__(self) -> int:
+        return len(self.dataset)  # type: ignore[arg-type]
+
+    def __getitem__(self, indices: list[int]) -> list:
+        return [self.dataset[i] for i in indices]
 
 
 class TrajectoryDataModule(pl.LightningDataModule):
@@ -96,15 +147,25 @@ class TrajectoryDataModule(pl.LightningDataModule):
         return batch
 
     def _loader(self, split: Split, shuffle: bool) -> DataLoader:
-        return DataLoader(
-            self._dataset(split),
-            batch_size=self.batch_size,
-            shuffle=shuffle,
-            num_workers=self.num_workers,
-            pin_memory=self.pin_memory,
-            persistent_workers=self.num_workers > 0,
-            collate_fn=SampleCollator(require_future=split != "predict"),
-        )
+        """The loader of ``split``. On one process (or for ``train``/``predict``, where Lightning's own
+        samplers are right: training may repeat samples, predict is unrepeated) it is a plain
+        DataLoader. For ``val``/``test`` under a multi-process trainer it batches with
+        :class:`EvenUnrepeatedDistributedSampler`, so every sample is evaluated exactly once and
+        every rank runs the same number of batches (DDP broadcasts buffers in every forward, so
+        uneven batch counts would deadlock models with buffers)."""
+        dataset = self._dataset(split)
+        collate = SampleCollator(require_future=split != "predict")
+        common: dict[str, Any] = {"num_workers": self.num_workers, "pin_memory": self.pin_memory,
+                                  "persistent_workers": self.num_workers > 0}
+        trainer = self.trainer
+        world = 1 if trainer is None else int(trainer.world_size)
+        if split in ("val", "test") and world > 1 and trainer is not None:
+            sampler = EvenUnrepeatedDistributedSampler(dataset, self.batch_size, num_replicas=world,
+                                                       rank=int(trainer.global_rank))
+            # batch_size=None: the sampler yields whole batches of indices, _IndexedBatches fetches them
+            return DataLoader(_IndexedBatches(dataset), batch_size=None, sampler=sampler,
+                              collate_fn=collate, **common)
+        return DataLoader(dataset, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate, **common)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)
