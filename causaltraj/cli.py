@@ -3,7 +3,7 @@
 ``causaltraj fit|validate|test|predict --config FILE`` is Lightning's own ``LightningCLI`` (subclass
 mode for model and data, so any task/predictor/datamodule is selected by ``class_path`` in YAML).
 Tool subcommands (``bench-data``, ``compare``, ``bench``, ``preprocess``, ``domain-stats``, ``eval``, ``viz``,
-``export``, ``memory``) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
+``export``, ``memory``, ``sweep``) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
 adding one never touches the Lightning wiring: map a name to ``"module:function"``, where the
 function takes the remaining argv and returns an exit code.
 """
@@ -35,6 +35,7 @@ TOOLS: dict[str, str] = {
     "viz": "causaltraj.viz:main",
     "export": "causaltraj.eval.export:main",
     "memory": "causaltraj.eval.memory:main",
+    "sweep": "causaltraj.eval.sweep:main",
 }
 
 

@@ -3,6 +3,7 @@
 #   causaltraj fit  --config configs/ethucy/gru.yaml --data.scene eth
 #   causaltraj test --config configs/ethucy/gru.yaml --data.scene eth --ckpt_path runs/ethucy/gru/checkpoints/best.ckpt
 # (add --trainer.default_root_dir / checkpoint dirpath per scene when training several scenes)
+# Training: augmentation (rotation about the target, mirror), early stopping (patience 3).
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -15,13 +16,19 @@ model:
         hidden_dim: 64
         agent_features: 6
         use_map: false
-    eval_modes: [1, 20]
+    eval_modes:
+    - 1
+    - 20
     optimizer:
       class_path: torch.optim.AdamW
-      init_args: {lr: 0.002, weight_decay: 0.0001}
+      init_args:
+        lr: 0.002
+        weight_decay: 0.0001
     lr_scheduler:
       class_path: torch.optim.lr_scheduler.StepLR
-      init_args: {step_size: 4, gamma: 0.5}
+      init_args:
+        step_size: 4
+        gamma: 0.5
 data:
   class_path: causaltraj.data.ethucy.EthUcyDataModule
   init_args:
@@ -33,8 +40,15 @@ data:
     window_stride: 1
     max_neighbours: 16
     batch_size: 128
+    train_transforms:
+    - class_path: causaltraj.data.transforms.RandomRotation
+      init_args:
+        max_degrees: 180.0
+    - class_path: causaltraj.data.transforms.RandomMirror
+      init_args:
+        p: 0.5
 trainer:
-  max_epochs: 10
+  max_epochs: 15
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
@@ -42,13 +56,20 @@ trainer:
   log_every_n_steps: 20
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ethucy/gru, name: logs}
+    init_args:
+      save_dir: runs/ethucy/gru
+      name: logs
   callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/ethucy/gru/checkpoints
-        filename: best
-        monitor: val/minADE_20
-        mode: min
-        save_last: true
-        enable_version_counter: false
+  - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+    init_args:
+      dirpath: runs/ethucy/gru/checkpoints
+      filename: best
+      monitor: val/minADE_20
+      mode: min
+      save_last: true
+      enable_version_counter: false
+  - class_path: lightning.pytorch.callbacks.EarlyStopping
+    init_args:
+      monitor: val/minADE_20
+      mode: min
+      patience: 3

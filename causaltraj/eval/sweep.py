@@ -1,0 +1,204 @@
+"""``causaltraj sweep``: train and test configs over seeds (and one data axis such as ETH/UCY scenes),
+resumably, and tabulate the mean and spread.
+
+Each run lives in its own folder ``OUT/<config>/<axis value>/seed<k>/`` (the config's relative output
+paths resolve there, so runs never overwrite each other). A run is *done* when its ``result.json``
+exists; rerunning the same command skips done runs and resumes an interrupted one from its
+``last.ckpt`` (Lightning's ``ckpt_path="last"``), so a killed sweep continues where it stopped.
+
+Example (the ApolloScape table of docs/real_data.md)::
+
+    causaltraj sweep --configs configs/apolloscape/gru.yaml configs/apolloscape/gru_causal.yaml \\
+        --seeds 0 1 2 --max-time 00:00:06:00 --out runs/sweep/apolloscape \\
+        -- --data.root ../shared/data/apolloscape/prediction_train
+
+Relative paths in the overrides after ``--`` and the config paths are resolved against the current
+directory before the run changes into its own folder.
+
+Output, over every finished run under ``OUT`` (several sweep calls may share one folder):
+``OUT/results.csv`` (one row per run: config, axis value, seed, every test metric, epochs
+trained, best epoch, fit seconds) and ``OUT/summary.md`` (mean ± sample standard deviation over
+seeds per config and axis value, plus the average over axis values), both written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def _absolute(overrides: Sequence[str]) -> list[str]:
+    """Make existing relative paths in ``overrides`` absolute (values only, never option names)."""
+    out = []
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        candidate = value if sep else key
+        if not candidate.startswith("-") and ("/" in candidate) and Path(candidate).exists():
+            candidate = str(Path(candidate).resolve())
+            item = f"{key}={candidate}" if sep else candidate
+        out.append(item)
+    return out
+
+
+def _build(config: str, args: list[str]):
+    from causaltraj.cli import CausalTrajCLI
+    from causaltraj.data.datamodule import TrajectoryDataModule
+    from causaltraj.tasks.trajectory import TrajectoryTask
+
+    return CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True,
+                         subclass_mode_data=True, run=False, args=["--config", config, *args],
+                         save_config_callback=None, auto_configure_optimizers=False)
+
+
+def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time: str | None,
+            test_overrides: list[str], axis: str = "") -> dict:
+    """Fit (or resume) and test one run in ``folder``; returns and stores its result record."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    result_file = folder / "result.json"
+    if result_file.is_file():
+        return json.loads(result_file.read_text())
+    folder.mkdir(parents=True, exist_ok=True)
+    here = Path.cwd()
+    os.chdir(folder)
+    try:
+        extra = ["--seed_everything", str(seed), *overrides]
+        if max_time:
+            extra += ["--trainer.max_time", max_time]
+        cli = _build(config, extra + ["--trainer.enable_progress_bar", "false"])
+        ckpt = next((c for c in cli.trainer.checkpoint_callbacks if isinstance(c, ModelCheckpoint)), None)
+        if not any(p.requires_grad for p in cli.model.model.parameters()):
+            # nothing to train (constant velocity): test directly
+            metrics = cli.trainer.test(cli.model, datamodule=cli.datamodule)[0]
+            record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": False, "fit_seconds": 0.0,
+                      "epochs": 0, "best_epoch": None, "best_checkpoint": None,
+                      "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}
+            _atomic_write(result_file, json.dumps(record, indent=1))
+            return record
+        if ckpt is None or not ckpt.dirpath:
+            raise ValueError(f"{config}: sweep needs a ModelCheckpoint with a dirpath (for best/last checkpoints)")
+        resume = (Path(ckpt.dirpath) / "last.ckpt").is_file()
+        start = time.perf_counter()
+        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path="last" if resume else None)
+        fit_seconds = time.perf_counter() - start
+        best = ckpt.best_model_path or str(Path(ckpt.dirpath) / "last.ckpt")
+        epochs = cli.trainer.current_epoch
+        best_epoch = torch_load_epoch(best)
+        # test in a fresh CLI so test-only overrides (e.g. another window stride) apply
+        tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
+        metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule, ckpt_path=best)[0]
+        record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": resume,
+                  "fit_seconds": round(fit_seconds, 1), "epochs": epochs, "best_epoch": best_epoch,
+                  "best_checkpoint": best, "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}
+    finally:
+        os.chdir(here)
+    _atomic_write(result_file, json.dumps(record, indent=1))
+    return record
+
+
+def torch_load_epoch(path: str) -> int | None:
+    import torch
+
+    try:
+        return int(torch.load(path, map_location="cpu", weights_only=False)["epoch"])
+    except (OSError, KeyError, RuntimeError):
+        return None
+
+
+def _fmt(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.3f}"
+    return f"{statistics.mean(values):.3f} ± {statistics.stdev(values):.3f}"
+
+
+def summarise(records: list[dict], axis_name: str | None, metrics: Sequence[str] | None) -> str:
+    """Markdown: one row per (config, axis value), mean ± std over seeds; then the axis average."""
+    names = list(metrics) if metrics else sorted({m for r in records for m in r["metrics"]})
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in records:
+        groups.setdefault((Path(r["config"]).stem, r.get("axis", "")), []).append(r)
+    head = ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best)", "fit s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (cfg, axis), rs in groups.items():
+        row = [cfg] + ([axis] if axis_name else []) + [",".join(str(r["seed"]) for r in rs)]
+        row += [_fmt([r["metrics"][m] for r in rs if m in r["metrics"]]) if any(m in r["metrics"] for r in rs) else "–"
+                for m in names]
+        row += [", ".join(f"{r['epochs']} ({r['best_epoch']})" for r in rs),
+                ", ".join(f"{r['fit_seconds']:.0f}" for r in rs)]
+        lines.append("| " + " | ".join(row) + " |")
+    if axis_name:
+        lines += ["", f"Average over {axis_name} values (per seed, then mean ± std over seeds):", "",
+                  "| config | seeds | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 2)]
+        for cfg in dict.fromkeys(c for c, _ in groups):
+            by_seed: dict[int, list[dict]] = {}
+            for r in records:
+                if Path(r["config"]).stem == cfg:
+                    by_seed.setdefault(r["seed"], []).append(r)
+            row = [cfg, ",".join(map(str, by_seed))]
+            for m in names:
+                per_seed = [statistics.mean(r["metrics"][m] for r in rs) for rs in by_seed.values()
+                            if all(m in r["metrics"] for r in rs)]
+                row.append(_fmt(per_seed) if per_seed else "–")
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str]) -> int:
+    argv = list(argv)
+    common: list[str] = []
+    if "--" in argv:
+        i = argv.index("--")
+        argv, common = argv[:i], argv[i + 1:]
+    parser = argparse.ArgumentParser(prog="causaltraj sweep", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--configs", nargs="+", required=True)
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--axis", default=None, metavar="KEY=V1,V2,...",
+                        help="one config key swept over values, e.g. data.scene=eth,hotel,univ,zara1,zara2")
+    parser.add_argument("--max-time", default=None, help="Lightning max_time per fit, DD:HH:MM:SS")
+    parser.add_argument("--test-overrides", nargs="*", default=[], help="extra overrides for the test run only")
+    parser.add_argument("--metrics", nargs="*", default=None, help="test metrics to tabulate (default: all)")
+    parser.add_argument("--out", default="runs/sweep")
+    args = parser.parse_args(argv)
+    axis_name, values = None, [""]
+    if args.axis:
+        if "=" not in args.axis:
+            parser.error(f"--axis must look like KEY=V1,V2, got {args.axis!r}")
+        axis_name, raw = args.axis.split("=", 1)
+        values = [v for v in raw.split(",") if v]
+    out = Path(args.out).resolve()
+    common = _absolute(common)
+    test_overrides = _absolute(args.test_overrides)
+    for config in args.configs:
+        cfg = str(Path(config).resolve())
+        for value in values:
+            for seed in args.seeds:
+                folder = out / Path(config).stem / (re.sub(r"[^\w.-]", "_", value) or "all") / f"seed{seed}"
+                overrides = common + ([f"--{axis_name}={value}"] if axis_name else [])
+                run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value)
+    # the tables cover every finished run under OUT, so several sweep calls can share one folder
+    records = [json.loads(p.read_text()) for p in sorted(out.glob("*/*/seed*/result.json"))]
+    names = args.metrics
+    rows = [{"config": Path(r["config"]).stem, "axis": r["axis"], "seed": r["seed"], **r["metrics"],
+             "epochs": r["epochs"], "best_epoch": r["best_epoch"], "fit_seconds": r["fit_seconds"]} for r in records]
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    buf = [",".join(keys)] + [",".join(str(row.get(k, "")) for k in keys) for row in rows]
+    _atomic_write(out / "results.csv", "\n".join(buf) + "\n")
+    summary = summarise(records, axis_name, names)
+    _atomic_write(out / "summary.md", summary)
+    print(summary)
+    return 0

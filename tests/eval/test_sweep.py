@@ -1,0 +1,55 @@
+"""``causaltraj sweep``: runs over seeds and an axis, skips finished runs, resumes, tabulates mean ± std."""
+
+from __future__ import annotations
+
+import csv
+import json
+import statistics
+from pathlib import Path
+
+from causaltraj.eval.sweep import main, summarise
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+TINY = ["--data.num_train", "48", "--data.num_val", "16", "--data.num_test", "16", "--trainer.max_epochs", "1",
+        "--trainer.limit_train_batches", "2"]
+
+
+def test_sweep_runs_skips_and_summarises(tmp_path):
+    out = tmp_path / "sweep"
+    args = ["--configs", str(CONFIGS / "gru.yaml"), str(CONFIGS / "cv.yaml"), "--seeds", "0", "1",
+            "--axis", "data.test_split=iid,shifted", "--out", str(out), "--", *TINY]
+    assert main(args) == 0
+    results = sorted(out.glob("*/*/seed*/result.json"))
+    assert len(results) == 8  # 2 configs × 2 splits × 2 seeds
+    gru = [json.loads((out / "gru" / "iid" / f"seed{s}" / "result.json").read_text()) for s in (0, 1)]
+    assert gru[0]["metrics"]["minADE_5"] != gru[1]["metrics"]["minADE_5"]  # seeds differ
+    assert (out / "gru" / "iid" / "seed0" / "runs" / "synthetic" / "gru" / "checkpoints" / "last.ckpt").is_file()
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 8 and {r["axis"] for r in rows} == {"iid", "shifted"}
+    summary = (out / "summary.md").read_text()
+    values = [g["metrics"]["minADE_5"] for g in gru]
+    assert f"{statistics.mean(values):.3f} ± {statistics.stdev(values):.3f}" in summary
+    # a finished run is not trained again: its result file is reused as is
+    stamp = results[0].stat().st_mtime_ns
+    assert main(args) == 0
+    assert results[0].stat().st_mtime_ns == stamp
+
+
+def test_interrupted_run_resumes_from_last_checkpoint(tmp_path):
+    out = tmp_path / "sweep"
+    args = ["--configs", str(CONFIGS / "gru.yaml"), "--seeds", "0", "--out", str(out), "--", *TINY]
+    assert main(args) == 0
+    result = out / "gru" / "all" / "seed0" / "result.json"
+    assert json.loads(result.read_text())["resumed"] is False
+    result.unlink()  # as if the process died after the last checkpoint was written
+    assert main([*args, "--trainer.max_epochs", "2"]) == 0
+    record = json.loads(result.read_text())
+    assert record["resumed"] is True and record["epochs"] == 2
+
+
+def test_summary_averages_over_the_axis_per_seed():
+    recs = [{"config": "m.yaml", "axis": a, "seed": s, "metrics": {"ade": v}, "epochs": 1, "best_epoch": 0,
+             "fit_seconds": 1.0} for a, s, v in [("x", 0, 1.0), ("y", 0, 3.0), ("x", 1, 2.0), ("y", 1, 6.0)]]
+    text = summarise(recs, "scene", ["ade"])
+    # per-seed averages 2.0 and 4.0 → 3.000 ± 1.414
+    assert "| m | 0,1 | 3.000 ± 1.414 |" in text
