@@ -82,6 +82,7 @@ class NuScenesDataset(Dataset):
         regions: keep only samples of these region names (``None``: all).
         tokens: keep only these challenge tokens, in this order (each must be in the split).
         max_neighbours: nearest neighbours kept (by current distance); ``None`` keeps all in the radius.
+        max_polylines: nearest map segments kept (by their closest pose); ``None`` keeps all in the extent.
         min_history_steps: drop targets observed at fewer history steps (1 keeps every target).
         with_bev: give the raster (the cache must have been built with one).
         with_future: give the ground truth (``False`` for prediction).
@@ -91,9 +92,9 @@ class NuScenesDataset(Dataset):
     map_features = MAP_FEATURES
 
     def __init__(self, reader: CacheReader, regions: Sequence[str] | None = None, tokens: Sequence[str] | None = None,
-                 max_neighbours: int | None = None, min_history_steps: int = 1, with_bev: bool = False,
-                 with_future: bool = True) -> None:
-        self.reader, self.max_neighbours = reader, max_neighbours
+                 max_neighbours: int | None = None, max_polylines: int | None = None, min_history_steps: int = 1,
+                 with_bev: bool = False, with_future: bool = True) -> None:
+        self.reader, self.max_neighbours, self.max_polylines = reader, max_neighbours, max_polylines
         self.with_bev, self.with_future = with_bev, with_future
         if with_bev and "bev" not in reader.arrays:
             raise NuScenesDataError(f"nuScenes cache {reader.path} has no BEV raster: build it with with_bev: true")
@@ -146,12 +147,17 @@ class NuScenesDataset(Dataset):
         if self.with_future:
             future, future_mask = torch.from_numpy(rec["future"]), torch.from_numpy(rec["future_mask"])
         bev = torch.from_numpy(rec["bev"]).float() / 255.0 if self.with_bev else None
+        points, pmask = torch.from_numpy(rec["map_points"]), torch.from_numpy(rec["map_mask"])
+        if self.max_polylines is not None and len(points) > self.max_polylines:
+            dist = points[..., :2].norm(dim=-1).masked_fill(~pmask, float("inf")).min(-1).values
+            keep = dist.topk(self.max_polylines, largest=False).indices.sort().values
+            points, pmask = points[keep], pmask[keep]
         return TrajectorySample(
             target_history=feats[0], target_history_mask=mask[0],
             neighbour_history=feats[rows], neighbour_history_mask=mask[rows], neighbour_type=types[rows],
             origin=torch.from_numpy(rec["origin"]).float(), heading=torch.from_numpy(rec["heading"]).float()[0],
             sample_id=str(rec["token"]),
-            map_polylines=torch.from_numpy(rec["map_points"]), map_polylines_mask=torch.from_numpy(rec["map_mask"]),
+            map_polylines=points, map_polylines_mask=pmask,
             bev=bev, future=future, future_mask=future_mask, agent_type=int(types[0]),
             domain=int(rec["region"][0]))
 
@@ -176,7 +182,8 @@ class NuScenesDataModule(TrajectoryDataModule):
         map_extent: (x_min, x_max, y_min, y_max) m of the target frame (x ahead, y left); PGP's
             [-50, 50, -20, 80] in its heading-up frame is the default (-20, 80, -50, 50) here.
         map_resolution: m between lane poses; polyline_points: poses per segment (≤ 20, PGP);
-        max_polylines: nearest segments kept (``None``: all in the extent).
+        max_polylines: nearest segments kept per sample when loading (``None``: all in the extent;
+            the cache always holds all, with their successor edges).
         with_bev: add the devkit rasters; bev_resolution (m/px) and bev_extent (ahead, behind, left,
             right m) size them: the default 1 m × (24, 8, 16, 16) is 32 × 32 with the target at a
             quarter of the width, as :class:`RandomRotation` expects.
@@ -239,10 +246,11 @@ class NuScenesDataModule(TrajectoryDataModule):
         self.splits = {"train": train_split, "val": val_split, "test": test_split, "predict": predict_split}
         self.regions, self.test_regions, self.tokens = regions, test_regions, tokens
         self.max_neighbours, self.min_history_steps, self.with_bev = max_neighbours, min_history_steps, with_bev
+        self.max_polylines = max_polylines
         self.options = ExtractionOptions(
             history_seconds=history_seconds, future_seconds=future_seconds, neighbour_radius=neighbour_radius,
             map_extent=tuple(float(v) for v in map_extent), map_resolution=map_resolution,
-            polyline_points=polyline_points, max_polylines=max_polylines,
+            polyline_points=polyline_points,
             bev=(bev_resolution, *(float(v) for v in bev_extent)) if with_bev else None)
         self._extractor: NuScenesExtractor | None = None  # opened once when caches are built here
 
@@ -276,6 +284,7 @@ class NuScenesDataModule(TrajectoryDataModule):
         regions = self.regions if split == "train" or self.test_regions is None else self.test_regions
         tokens = self.tokens if split in ("test", "predict") else None
         ds = NuScenesDataset(self._reader(split), regions=regions, tokens=tokens, max_neighbours=self.max_neighbours,
+                             max_polylines=self.max_polylines,
                              min_history_steps=self.min_history_steps, with_bev=self.with_bev,
                              with_future=split != "predict")
         rank_zero_info(f"nuscenes {split} ({self.splits[split]}, regions {regions or 'all'}): {len(ds)} samples"

@@ -66,7 +66,6 @@ class ExtractionOptions:
     map_extent: tuple[float, float, float, float] = (-20.0, 80.0, -50.0, 50.0)
     map_resolution: float = 1.0
     polyline_points: int = 20
-    max_polylines: int | None = None
     bev: tuple[float, float, float, float, float] | None = None
 
     def key(self) -> str:
@@ -228,7 +227,7 @@ class NuScenesExtractor:
             fd = np.asarray(fut_global[:n_f], dtype=np.float64) - origin
             future[:n_f] = np.stack([c * fd[:, 0] + s * fd[:, 1], -s * fd[:, 0] + c * fd[:, 1]], -1)
             future_mask[:n_f] = True
-        lanes = self.lanes[location].around(origin, heading, o.map_extent, o.polyline_points, o.max_polylines)
+        lanes = self.lanes[location].around(origin, heading, o.map_extent, o.polyline_points)
         rec: dict[str, np.ndarray] = {
             "token": np.array(tok),
             "agents_xy": local.astype(np.float32), "agents_yaw": rel_yaw.astype(np.float32),

@@ -45,7 +45,6 @@ def parser() -> argparse.ArgumentParser:
                    metavar=("X_MIN", "X_MAX", "Y_MIN", "Y_MAX"))
     g.add_argument("--map-resolution", type=float, default=d.map_resolution)
     g.add_argument("--polyline-points", type=int, default=d.polyline_points)
-    g.add_argument("--max-polylines", type=int, default=None)
     g.add_argument("--with-bev", action="store_true")
     g.add_argument("--bev-resolution", type=float, default=1.0)
     g.add_argument("--bev-extent", type=float, nargs=4, default=[24.0, 8.0, 16.0, 16.0],
@@ -58,7 +57,7 @@ def main(argv: Sequence[str]) -> int:
     options = ExtractionOptions(
         history_seconds=args.history_seconds, future_seconds=args.future_seconds,
         neighbour_radius=args.neighbour_radius, map_extent=tuple(args.map_extent),
-        map_resolution=args.map_resolution, polyline_points=args.polyline_points, max_polylines=args.max_polylines,
+        map_resolution=args.map_resolution, polyline_points=args.polyline_points,
         bev=(args.bev_resolution, *args.bev_extent) if args.with_bev else None)
     check_layout(args.dataroot, args.version)
     extractor = None

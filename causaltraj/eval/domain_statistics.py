@@ -1,0 +1,173 @@
+"""``causaltraj domain-stats``: do the domains of a dataset drive differently? Two-sample KS tests.
+
+The core is dataset-agnostic: :func:`driving_statistics` turns observed tracks (any datamodule's
+target history + future, target frame) into per-step speed (m/s), acceleration (m/s², the change of
+speed per second) and curvature (1/m, heading change per metre travelled, over steps that move at
+least ``min_speed`` m/s), and :func:`ks_table` runs ``scipy.stats.ks_2samp`` on every pair of domains
+for every statistic. :func:`main` wires it to a config:
+
+    causaltraj domain-stats --config configs/nuscenes/gru.yaml --split train --output runs/nuscenes/domain_stats
+    causaltraj domain-stats --config configs/synthetic/gru.yaml --split test -- --data.test_split shifted
+
+Arguments after ``--`` (or any unknown ``--data.*``) go to LightningCLI, which builds the datamodule
+exactly as training does. Output: ``domain_stats.md`` (markdown table) and ``domain_stats.csv`` in
+``--output``, both written atomically, and the markdown printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import itertools
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+STATISTICS: tuple[str, ...] = ("speed", "acceleration", "curvature")
+COLUMNS: tuple[str, ...] = ("statistic", "domain_a", "domain_b", "n_a", "n_b", "mean_a", "mean_b", "ks_statistic",
+                            "p_value")
+
+
+def driving_statistics(xy: np.ndarray, mask: np.ndarray, dt: float, min_speed: float = 0.5) -> dict[str, np.ndarray]:
+    """Per-step statistics of tracks ``xy`` N × T × 2 (m) with validity ``mask`` N × T, steps ``dt`` s.
+
+    Returns flat arrays over all tracks: ``speed`` (between two consecutive valid steps),
+    ``acceleration`` (between two consecutive speeds), ``curvature`` (|Δheading| / distance of two
+    consecutive moving displacements, both faster than ``min_speed``).
+    """
+    xy, mask = np.asarray(xy, dtype=np.float64), np.asarray(mask, dtype=bool)
+    if xy.ndim != 3 or xy.shape[-1] != 2 or mask.shape != xy.shape[:2]:
+        raise ValueError(f"driving_statistics: xy must be N x T x 2 and mask N x T, got {xy.shape} and {mask.shape}")
+    if dt <= 0:
+        raise ValueError(f"driving_statistics: dt must be positive, got {dt}")
+    step = xy[:, 1:] - xy[:, :-1]  # N × (T-1) × 2
+    ok = mask[:, 1:] & mask[:, :-1]
+    dist = np.hypot(step[..., 0], step[..., 1])
+    speed = dist / dt
+    acc_ok = ok[:, 1:] & ok[:, :-1]
+    acc = (speed[:, 1:] - speed[:, :-1]) / dt
+    moving = ok & (speed >= min_speed)
+    curv_ok = moving[:, 1:] & moving[:, :-1]
+    yaw = np.arctan2(step[..., 1], step[..., 0])
+    dyaw = np.abs(np.angle(np.exp(1j * (yaw[:, 1:] - yaw[:, :-1]))))
+    travelled = 0.5 * (dist[:, 1:] + dist[:, :-1])
+    curvature = np.divide(dyaw, travelled, out=np.zeros_like(dyaw), where=travelled > 0)
+    return {"speed": speed[ok], "acceleration": acc[acc_ok], "curvature": curvature[curv_ok]}
+
+
+def ks_table(per_domain: Mapping[str, Mapping[str, np.ndarray]],
+             statistics: Sequence[str] = STATISTICS) -> list[dict[str, object]]:
+    """Two-sample KS test for every statistic and every pair of domains (in the mapping's order).
+
+    ``per_domain``: domain name → statistic name → 1-D sample. Pairs where a side has no value get
+    NaN statistic and p-value.
+    """
+    from scipy.stats import ks_2samp
+
+    rows = []
+    names = list(per_domain)
+    for stat in statistics:
+        for a, b in itertools.combinations(names, 2):
+            va, vb = np.asarray(per_domain[a][stat], float), np.asarray(per_domain[b][stat], float)
+            if len(va) and len(vb):
+                res = ks_2samp(va, vb)
+                d, p = float(res.statistic), float(res.pvalue)
+            else:
+                d = p = float("nan")
+            rows.append({"statistic": stat, "domain_a": a, "domain_b": b, "n_a": len(va), "n_b": len(vb),
+                         "mean_a": float(va.mean()) if len(va) else float("nan"),
+                         "mean_b": float(vb.mean()) if len(vb) else float("nan"),
+                         "ks_statistic": d, "p_value": p})
+    return rows
+
+
+def to_markdown(rows: Sequence[Mapping[str, object]]) -> str:
+    head = "| statistic | domain A | domain B | n A | n B | mean A | mean B | KS D | p-value |"
+    lines = [head, "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['statistic']} | {r['domain_a']} | {r['domain_b']} | {r['n_a']} | {r['n_b']} | "
+                     f"{r['mean_a']:.3f} | {r['mean_b']:.3f} | {r['ks_statistic']:.3f} | {r['p_value']:.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".tmp")
+    with os.fdopen(fd, "w", newline="") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def write_tables(rows: Sequence[Mapping[str, object]], output: str | Path) -> tuple[Path, Path]:
+    """``domain_stats.md`` and ``domain_stats.csv`` in ``output`` (atomic)."""
+    output = Path(output)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(COLUMNS))
+    writer.writeheader()
+    writer.writerows(rows)
+    md, cs = output / "domain_stats.md", output / "domain_stats.csv"
+    _atomic_write(md, to_markdown(rows))
+    _atomic_write(cs, buf.getvalue())
+    return md, cs
+
+
+def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = None,
+                        min_speed: float = 0.5) -> dict[str, dict[str, np.ndarray]]:
+    """Statistics per domain of every target in ``loader`` (SceneBatches): history positions followed
+    by the future where it is given. Domains are named by ``domain_names[id]`` or ``domain <id>``."""
+    xs, ms, ds = [], [], []
+    for batch in loader:
+        xy, mask = batch.target_history[..., :2], batch.target_history_mask
+        if batch.future is not None:
+            xy, mask = torch.cat([xy, batch.future], 1), torch.cat([mask, batch.future_mask], 1)
+        xs.append(xy.double().numpy())
+        ms.append(mask.numpy())
+        ds.append(batch.domain.numpy())
+    if not xs:
+        raise ValueError("domain-stats: the loader yielded no batch")
+    xy, mask, dom = np.concatenate(xs), np.concatenate(ms), np.concatenate(ds)
+    out = {}
+    for d in np.unique(dom):
+        name = domain_names[d] if domain_names is not None and 0 <= d < len(domain_names) else f"domain {d}"
+        out[name] = driving_statistics(xy[dom == d], mask[dom == d], dt, min_speed)
+    return out
+
+
+def main(argv: Sequence[str]) -> int:
+    p = argparse.ArgumentParser(prog="causaltraj domain-stats", description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", required=True, action="append", help="LightningCLI config(s) of the datamodule")
+    p.add_argument("--split", default="train", choices=["train", "val", "test"])
+    p.add_argument("--output", default="runs/domain_stats")
+    p.add_argument("--dt", type=float, default=None, help="seconds per step (default: the datamodule's dt)")
+    p.add_argument("--min-speed", type=float, default=0.5, help="m/s below which curvature is not computed")
+    args, rest = p.parse_known_args(list(argv))
+    rest = [a for a in rest if a != "--"]
+    from causaltraj.cli import CausalTrajCLI
+    from causaltraj.data.datamodule import TrajectoryDataModule
+    from causaltraj.tasks.trajectory import TrajectoryTask
+
+    cli_args = [x for c in args.config for x in ("--config", c)] + rest
+    cli = CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True, subclass_mode_data=True,
+                        run=False, args=cli_args, save_config_callback=None, auto_configure_optimizers=False)
+    dm = cli.datamodule
+    dt = args.dt if args.dt is not None else getattr(dm, "dt", None)
+    if dt is None:
+        hp = getattr(dm, "hparams", {})
+        dt = hp.get("dt") if hasattr(hp, "get") else None
+    if dt is None:
+        raise SystemExit(f"domain-stats: {type(dm).__name__} does not say its step length; pass --dt")
+    dm.setup({"train": "fit", "val": "validate", "test": "test"}[args.split])
+    loader = {"train": dm.train_dataloader, "val": dm.val_dataloader, "test": dm.test_dataloader}[args.split]()
+    per_domain = collect_from_loader(loader, float(dt), getattr(dm, "domain_names", None), args.min_speed)
+    if len(per_domain) < 2:
+        print(f"domain-stats: the {args.split} split has a single domain ({', '.join(per_domain)}): nothing to compare")
+    rows = ks_table(per_domain)
+    md, cs = write_tables(rows, args.output)
+    print(to_markdown(rows), end="")
+    print(f"written {md} and {cs}")
+    return 0

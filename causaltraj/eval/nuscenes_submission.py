@@ -1,0 +1,88 @@
+"""nuScenes prediction-challenge submission writer (a Lightning ``BasePredictionWriter``).
+
+Configured under ``trainer.callbacks``; active only in ``causaltraj predict``. For every predicted
+agent (``sample_id`` = the challenge token ``<instance>_<sample>``) it builds the devkit's
+``nuscenes.eval.prediction.data_classes.Prediction`` — K × T_f × 2 global coordinates (m), the mode
+probabilities — and writes the list of their ``serialize()`` dicts as one JSON file, the format
+``nuscenes/eval/prediction/compute_metrics.py`` reads. More than ``max_modes`` (the devkit's limit, 25)
+modes: the most probable ones are kept and their probabilities renormalised. The file is written to a
+temporary name in the same folder and renamed at the end of prediction (never half-written).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from lightning.pytorch import LightningModule, Trainer
+from lightning.pytorch.callbacks import BasePredictionWriter
+from lightning.pytorch.utilities import rank_zero_info
+
+
+def to_devkit_predictions(tokens: list[str], trajectories_global: torch.Tensor, probs: torch.Tensor,
+                          max_modes: int = 25) -> list[Any]:
+    """Devkit ``Prediction`` objects from ``trajectories_global`` B × K × T × 2 (m) and ``probs`` B × K."""
+    from nuscenes.eval.prediction.data_classes import MAX_NUMBER_OF_MODES, Prediction
+
+    if max_modes > MAX_NUMBER_OF_MODES:
+        raise ValueError(f"max_modes {max_modes} exceeds the devkit's limit of {MAX_NUMBER_OF_MODES} modes")
+    traj, p = trajectories_global.detach().cpu().double(), probs.detach().cpu().double()
+    if traj.shape[1] > max_modes:
+        top = p.topk(max_modes, dim=-1).indices
+        traj = traj.gather(1, top[:, :, None, None].expand(-1, -1, *traj.shape[2:]))
+        p = p.gather(1, top)
+        p = p / p.sum(-1, keepdim=True)
+    out = []
+    for tok, t, q in zip(tokens, traj.numpy(), p.numpy()):
+        parts = tok.split("_")
+        if len(parts) != 2:
+            raise ValueError(f"sample id {tok!r} is not a nuScenes challenge token '<instance>_<sample>'")
+        out.append(Prediction(instance=parts[0], sample=parts[1], prediction=np.ascontiguousarray(t),
+                              probabilities=np.ascontiguousarray(q)))
+    return out
+
+
+def write_submission(predictions: list[Any], path: str | Path) -> Path:
+    """Serialise devkit ``Prediction`` objects to ``path`` (JSON list), atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump([p.serialize() for p in predictions], fh)
+    os.replace(tmp, path)
+    return path
+
+
+class NuScenesSubmissionWriter(BasePredictionWriter):
+    """Args:
+        output_path: the submission JSON to write.
+        max_modes: modes kept per agent (≤ 25, the challenge's limit).
+    """
+
+    def __init__(self, output_path: str = "runs/nuscenes/submission.json", max_modes: int = 25) -> None:
+        super().__init__(write_interval="batch")
+        self.output_path, self.max_modes = Path(output_path), max_modes
+        self._predictions: list[Any] = []
+
+    def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        self._predictions = []
+
+    def write_on_batch_end(self, trainer: Trainer, pl_module: LightningModule, prediction: Any,
+                           batch_indices: Any, batch: Any, batch_idx: int, dataloader_idx: int) -> None:
+        self._predictions += to_devkit_predictions(list(prediction["sample_ids"]), prediction["trajectories_global"],
+                                                   prediction["probs"], self.max_modes)
+
+    def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
+        if not self._predictions:
+            raise RuntimeError("NuScenesSubmissionWriter: no prediction was made; nothing to write")
+        write_submission(self._predictions, self.output_path)
+        modes = {p.number_of_modes for p in self._predictions}
+        rank_zero_info(f"nuScenes submission: {len(self._predictions)} agents, {sorted(modes)} modes, written to "
+                       f"{self.output_path}")
