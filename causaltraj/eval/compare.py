@@ -97,9 +97,13 @@ def fit_or_load(cli, name: str, out_dir: Path, ckpt: str | None) -> tuple[str | 
     return ckpt, time.perf_counter() - start
 
 
-def evaluate_test(cli, ckpt: str | None) -> dict[str, float]:
+def evaluate_test(cli, ckpt: str | None, seed: int | None = None) -> dict[str, float]:
     """One ``trainer.test`` run of the CLI's task and datamodule as they are now: ``test/`` metrics
-    (prefix removed, the loss left out)."""
+    (prefix removed, the loss left out). With ``seed``, torch's global generator is seeded first, so
+    models that sample at inference (the diffusion backdoor's strata) give the same draws in every
+    run and the result is a function of checkpoint, data and seed."""
+    if seed is not None:
+        torch.manual_seed(seed)
     out = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt, verbose=False)[0]
     return {k.removeprefix("test/"): float(v) for k, v in out.items() if k != "test/loss"}
 
@@ -127,7 +131,7 @@ def run_config(spec: str, splits: list[str], split_arg: str, seed: int, override
         for r in results:
             setattr(dm, split_arg, r.split)
             dm.datasets.pop("test", None)  # rebuilt for the new split (the datamodule validates the value)
-            r.metrics = evaluate_test(cli, ckpt)
+            r.metrics = evaluate_test(cli, ckpt, seed)
             if latency is None:  # on the CPU, where trainer.test leaves the model; once per config
                 latency = _latency_ms(task.model.cpu(), dm, latency_repeats)
             r.params, r.fit_seconds, r.latency_ms = params, fit_seconds, latency

@@ -122,7 +122,7 @@ def run_model(spec: str, domains: list[str], seed: int, overrides: list[str], ck
             for cell in row:
                 try:
                     adapter.test_on(cli.datamodule, train, cell.test)
-                    cell.metrics = evaluate_test(cli, ckpt)
+                    cell.metrics = evaluate_test(cli, ckpt, seed)
                 except Exception as exc:  # noqa: BLE001 - one failed cell is one error cell
                     cell.error = failure_message(exc)
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - a failed training is a row of errors

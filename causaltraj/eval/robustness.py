@@ -94,7 +94,7 @@ def run_model(spec: str, conditions: list[str], seed: int, overrides: list[str],
                 # consecutive test runs share the generator key (fn, stage, epoch, step), so the
                 # datamodule would continue the previous run's stream: restart it for each condition
                 getattr(dm, "_generators", {}).pop("eval", None)
-                r.metrics = evaluate_test(cli, ckpt)
+                r.metrics = evaluate_test(cli, ckpt, seed)
             except Exception as exc:  # noqa: BLE001 - one failed condition is one error cell
                 r.error = failure_message(exc)
             finally:
