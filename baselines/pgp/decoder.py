@@ -65,7 +65,8 @@ class TraversalAggregator(nn.Module):
         att = att * any_node[:, :, None, None]
         on_nodes = att.new_zeros(b, m, n, heads).scatter_add(2, idx.unsqueeze(-1).expand(-1, -1, -1, heads), att)
         out = torch.einsum("bmnk,bnkc->bmkc", on_nodes, v_node) + torch.einsum("bmhk,hkc->bmkc", att, v_order)
-        return torch.cat([target.unsqueeze(1).expand(b, m, -1), self.out(out.reshape(b, m, e))], -1)
+        out = self.out(out.reshape(b, m, e)) * any_node.unsqueeze(-1)
+        return torch.cat([target.unsqueeze(1).expand(b, m, -1), out], -1)
 
 
 class LVMDecoder(nn.Module):
