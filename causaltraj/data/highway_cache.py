@@ -1,0 +1,89 @@
+"""The highway sample cache: one folder of ``.npy`` arrays (memory-mapped on reading) + ``meta.json``.
+
+A cache is keyed by everything that made it — dataset, builder options
+(:class:`~causaltraj.data.highway_samples.HighwaySampleConfig`), reader options and the input files
+(absolute path, size, modification time) — hashed into the folder name
+``<output>/<dataset>-<key>/``, so a changed option or file never reuses a stale cache. The folder
+is written under a temporary name and renamed into place (atomic on one file system): a crashed
+run leaves no half-written cache behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from causaltraj.data.highway_samples import HighwaySampleConfig, HighwaySamples
+
+CACHE_VERSION = 1
+#: narrow dtypes on disk (row indices int32: a cache holds < 2³¹ rows); readers index with them as they are
+_DTYPES = {"lat": np.float32, "lon": np.float32, "lane": np.int16, "agent_type": np.int8, "vehicle_id": np.int64,
+           "frame": np.int64, "line": np.int64, "recording": np.int32, "target": np.int32, "history": np.int32,
+           "future": np.int32, "lateral": np.int8, "longitudinal": np.int8, "split": np.int8,
+           "neighbour_offsets": np.int64, "neighbour_history": np.int32, "neighbour_cell": np.int16,
+           "polylines": np.float32, "polyline_mask": bool}
+
+
+def cache_key(dataset: str, inputs: Sequence[str | Path], cfg: HighwaySampleConfig,
+              options: dict[str, object] | None = None) -> str:
+    """16 hex digits of the SHA-1 of the dataset, options and input files' identities."""
+    files = []
+    for p in sorted(Path(i).resolve() for i in inputs):
+        st = p.stat()
+        files.append([str(p), st.st_size, st.st_mtime_ns])
+    blob = json.dumps({"version": CACHE_VERSION, "dataset": dataset, "config": cfg.to_dict(),
+                       "options": options or {}, "files": files}, sort_keys=True, default=str)
+    return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+def cache_dir(output: str | Path, dataset: str, key: str) -> Path:
+    return Path(output) / f"{dataset}-{key}"
+
+
+def write_cache(samples: HighwaySamples, directory: str | Path, meta: dict[str, object]) -> Path:
+    """Write ``samples`` to ``directory`` atomically (temporary folder + rename); returns it."""
+    directory = Path(directory)
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    tmp = directory.with_name(f".{directory.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        for name, array in samples.arrays().items():
+            np.save(tmp / f"{name}.npy", np.ascontiguousarray(array, dtype=_DTYPES.get(name, array.dtype)))
+        info = {**meta, "version": CACHE_VERSION, "recording_names": samples.recording_names,
+                "num_samples": samples.num_samples}
+        (tmp / "meta.json").write_text(json.dumps(info, indent=1, sort_keys=True, default=str))
+        if directory.exists():  # same key = same content: swap the old one out
+            old = directory.with_name(f".{directory.name}.old-{os.getpid()}")
+            os.replace(directory, old)
+            os.replace(tmp, directory)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, directory)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return directory
+
+
+def read_cache(directory: str | Path, mmap: bool = True) -> tuple[HighwaySamples, dict[str, object]]:
+    """Load a cache folder (arrays memory-mapped when ``mmap``)."""
+    directory = Path(directory)
+    meta_path = directory / "meta.json"
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{directory} is not a highway cache (no meta.json); run `causaltraj preprocess`")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("version") != CACHE_VERSION:
+        raise ValueError(f"{directory}: cache version {meta.get('version')} != {CACHE_VERSION}; rerun preprocess")
+    arrays = {p.stem: np.load(p, mmap_mode="r" if mmap else None) for p in directory.glob("*.npy")}
+    return HighwaySamples(**arrays, recording_names=list(meta["recording_names"])), meta
+
+
+def cache_size_bytes(directory: str | Path) -> int:
+    return sum(p.stat().st_size for p in Path(directory).iterdir() if p.is_file())
