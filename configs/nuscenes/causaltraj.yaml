@@ -18,7 +18,7 @@ model:
       init_args:
         future_steps: 12
         num_modes: 10
-        dim: 48
+        dim: 44
         agent_features: 9
         map_features: 7
         bev_channels: 6
