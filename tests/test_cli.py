@@ -32,7 +32,7 @@ REAL_DATA = {
 #: fixture-backed datamodules (datasets absent here): class name → "file:function", a file under
 #: tests/ whose function(directory) writes a small fixture in the published format there and returns
 #: the CLI overrides that point the config at it
-FIXTURE_DATA: dict[str, str] = {}
+FIXTURE_DATA: dict[str, str] = {"NuScenesDataModule": "data/nuscenes_fixture.py:cli_overrides"}
 
 
 def _fixture_overrides(spec: str, directory: Path) -> list[str]:
