@@ -1,0 +1,269 @@
+"""Scene and prediction plots (matplotlib, Agg backend), ``causaltraj viz``, and image logging.
+
+:func:`plot_scene` draws one scene of a :class:`~causaltraj.data.batch.SceneBatch` in the target
+frame (metres): lane polylines (grey), crosswalks (zebra stripes) and stop lines (red) where the map
+features name them (``is_crosswalk``, ``is_stop_line``), neighbours' histories coloured by agent type
+with their last position marked, the target's history (black), the ground-truth future (green) and
+the K predicted modes in orange, each drawn with an opacity and width that grow with its
+probability (the probability is written at the end point of the three most probable modes when
+it is at least 5 %).
+
+``causaltraj viz --config FILE --ckpt CKPT --out DIR [--num N] [--split test]`` writes one PNG per
+scene (``scene_000.png`` …) for the first N scenes of a split, atomically.
+
+:func:`log_scene_images` sends rendered scenes to the trainer's loggers: TensorBoard
+(``experiment.add_image``) and Weights & Biases (``WandbLogger.log_image``; run it with
+``WANDB_MODE=offline`` to stay off the network); :class:`PredictionPlotCallback` does so after every
+validation epoch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: never open a window, never need a display
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from lightning.pytorch import Callback
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from causaltraj.data.batch import AgentType, Prediction, SceneBatch
+
+NEIGHBOUR_COLOURS = {int(AgentType.VEHICLE): "tab:blue", int(AgentType.PEDESTRIAN): "tab:purple",
+                     int(AgentType.CYCLIST): "tab:cyan", int(AgentType.OTHER): "tab:gray"}
+
+
+def _numpy(x: torch.Tensor | None) -> np.ndarray | None:
+    return None if x is None else x.detach().cpu().float().numpy()
+
+
+def _map_flags(polylines: np.ndarray, map_features: Sequence[str] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per polyline ``N_m`` bool: is a crosswalk, is a stop line (by feature name; False if absent)."""
+    names = list(map_features or [])
+    flags = []
+    for name in ("is_crosswalk", "is_stop_line"):
+        if name in names:
+            flags.append(polylines[..., names.index(name)].max(-1) > 0.5)
+        else:
+            flags.append(np.zeros(polylines.shape[0], dtype=bool))
+    return flags[0], flags[1]
+
+
+def plot_scene(ax: Axes, batch: SceneBatch, index: int, prediction: Prediction | None = None,
+               map_features: Sequence[str] | None = None, margin: float = 10.0, title: str | None = None) -> Axes:
+    """Draw scene ``index`` of ``batch`` (and its predicted modes) on ``ax``; returns ``ax``.
+
+    Args:
+        ax: matplotlib axes.
+        batch: the batch, target frame (m).
+        index: which scene.
+        prediction: the model's output for ``batch`` (modes ``B × K × T_f × 2``), optional.
+        map_features: names of the map point features (to find crosswalks and stop lines).
+        margin: metres of context around the agents and trajectories.
+        title: axes title (default: the sample id).
+    """
+    i = index
+    hist = _numpy(batch.target_history[i, :, :2])
+    hmask = _numpy(batch.target_history_mask[i]).astype(bool)
+    nb = _numpy(batch.neighbour_history[i, ..., :2])
+    nb_mask = _numpy(batch.neighbour_history_mask[i]).astype(bool)
+    nb_type = batch.neighbour_type[i].cpu().numpy()
+    points = [hist[hmask]]
+    future = None
+    if batch.future is not None:
+        future = _numpy(batch.future[i])[_numpy(batch.future_mask[i]).astype(bool)]
+        points.append(future)
+    modes = probs = None
+    if prediction is not None:
+        modes, probs = _numpy(prediction.trajectories[i]), _numpy(prediction.probs[i])
+        points.append(modes.reshape(-1, 2))
+    pts = np.concatenate([p for p in points if len(p)] or [np.zeros((1, 2))])
+    lo, hi = pts.min(0) - margin, pts.max(0) + margin
+    span = max(hi - lo)  # square view, equal aspect
+    centre = (lo + hi) / 2
+    lo, hi = centre - span / 2, centre + span / 2
+
+    if batch.map_polylines is not None:
+        poly = _numpy(batch.map_polylines[i])
+        pmask = _numpy(batch.map_polylines_mask[i]).astype(bool)
+        crosswalk, stop = _map_flags(poly, map_features)
+        for j in np.flatnonzero(pmask.any(-1)):  # a few dozen polylines per scene: drawing, not compute
+            xy = poly[j][pmask[j], :2]
+            if crosswalk[j]:
+                ax.plot(xy[:, 0], xy[:, 1], color="0.35", lw=7, solid_capstyle="butt", zorder=1)
+                ax.plot(xy[:, 0], xy[:, 1], color="white", lw=7, ls=(0, (0.6, 0.6)), zorder=1.1)
+            elif stop[j]:
+                ax.plot(xy[:, 0], xy[:, 1], color="tab:red", lw=2.5, zorder=1.2)
+            else:
+                ax.plot(xy[:, 0], xy[:, 1], color="0.75", lw=1.0, zorder=0.5)
+
+    for j in np.flatnonzero(nb_mask.any(-1)):
+        xy = nb[j][nb_mask[j]]
+        colour = NEIGHBOUR_COLOURS.get(int(nb_type[j]), "tab:gray")
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.8, zorder=2)
+        ax.plot(xy[-1, 0], xy[-1, 1], "o", color=colour, ms=4, zorder=2.1)
+
+    if modes is not None:
+        order = np.argsort(probs)  # most probable drawn last (on top)
+        top = float(probs.max()) if probs.size else 1.0
+        labelled = set(order[-3:].tolist())  # at most three labels, or they pile up on the same end point
+        for k in order:
+            w = float(probs[k]) / top
+            ax.plot(modes[k, :, 0], modes[k, :, 1], color="tab:orange", alpha=0.2 + 0.8 * w, lw=0.8 + 2.2 * w,
+                    zorder=3)
+            if probs[k] >= 0.05 and k in labelled:
+                ax.annotate(f"{probs[k]:.2f}", modes[k, -1], fontsize=7, color="tab:orange", zorder=3.1,
+                            xytext=(2, 2), textcoords="offset points")
+    if future is not None and len(future):
+        ax.plot(future[:, 0], future[:, 1], color="tab:green", lw=2.0, zorder=4, label="ground truth")
+    h = hist[hmask]
+    ax.plot(h[:, 0], h[:, 1], color="black", lw=2.0, marker=".", ms=4, zorder=5, label="history")
+    ax.plot([0], [0], marker="s", color="black", ms=5, zorder=5)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m, target frame)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title if title is not None else str(batch.sample_ids[i]), fontsize=9)
+    handles = [plt.Line2D([], [], color="black", lw=2, label="history"),
+               plt.Line2D([], [], color="tab:green", lw=2, label="ground truth"),
+               plt.Line2D([], [], color="tab:orange", lw=2, label="predicted modes (opacity ∝ p)"),
+               plt.Line2D([], [], color="tab:blue", lw=1.2, label="neighbours")]
+    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
+    return ax
+
+
+def scene_figure(batch: SceneBatch, index: int, prediction: Prediction | None = None,
+                 map_features: Sequence[str] | None = None, size: float = 5.0) -> Figure:
+    """A new figure holding :func:`plot_scene` of scene ``index``."""
+    fig, ax = plt.subplots(figsize=(size, size))
+    plot_scene(ax, batch, index, prediction, map_features)
+    fig.tight_layout()
+    return fig
+
+
+def figure_png(fig: Figure, dpi: int = 80) -> bytes:
+    """PNG bytes of ``fig``; the figure is closed."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def figure_array(fig: Figure) -> np.ndarray:
+    """``H × W × 3`` uint8 RGB pixels of ``fig``; the figure is closed."""
+    fig.canvas.draw()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return rgb
+
+
+def log_scene_images(loggers: Sequence[object], images: Sequence[np.ndarray], step: int,
+                     tag: str = "val/scenes", captions: Sequence[str] | None = None) -> int:
+    """Send ``H × W × 3`` uint8 images to every logger that takes images; returns how many did.
+
+    TensorBoard-style loggers (``logger.experiment.add_image``) get one image per scene under
+    ``tag/i`` (CHW); Weights & Biases (``logger.log_image``) gets them as one list under ``tag``.
+    Other loggers (CSV) are skipped.
+    """
+    used = 0
+    for logger in loggers:
+        if callable(getattr(logger, "log_image", None)):
+            kwargs = {"caption": list(captions)} if captions is not None else {}
+            logger.log_image(key=tag, images=list(images), step=step, **kwargs)
+            used += 1
+        elif callable(getattr(getattr(logger, "experiment", None), "add_image", None)):
+            for j, img in enumerate(images):
+                logger.experiment.add_image(f"{tag}/{j}", np.transpose(img, (2, 0, 1)), global_step=step,
+                                            dataformats="CHW")
+            used += 1
+    return used
+
+
+class PredictionPlotCallback(Callback):
+    """After every ``every_n_epochs``-th validation epoch, plot the first ``num_scenes`` scenes of the
+    first validation batch with the model's predictions and send them to the trainer's loggers
+    (:func:`log_scene_images`). Add it under ``trainer.callbacks`` in a config."""
+
+    def __init__(self, num_scenes: int = 4, every_n_epochs: int = 1, tag: str = "val/scenes") -> None:
+        super().__init__()
+        self.num_scenes, self.every_n_epochs, self.tag = num_scenes, every_n_epochs, tag
+        self._batch: SceneBatch | None = None
+
+    def on_validation_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0) -> None:
+        if batch_idx == 0 and isinstance(batch, SceneBatch):
+            self._batch = batch
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if self._batch is None or trainer.sanity_checking or trainer.current_epoch % self.every_n_epochs:
+            return
+        batch, self._batch = self._batch, None
+        with torch.no_grad():
+            pred = pl_module(batch)
+        dm = getattr(trainer, "datamodule", None)
+        map_features = getattr(dm, "map_features", None)
+        n = min(self.num_scenes, batch.batch_size)
+        images = [figure_array(scene_figure(batch, i, pred, map_features, size=4.0)) for i in range(n)]
+        log_scene_images(trainer.loggers, images, trainer.global_step, self.tag, batch.sample_ids[:n])
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")[:60]
+
+
+def render(config: str, ckpt: str | None, out: Path, num: int = 8, split: str = "test", seed: int = 0,
+           overrides: Sequence[str] = (), dpi: int = 80) -> list[Path]:
+    """Plot the first ``num`` scenes of ``split`` with the config's model (weights from ``ckpt``)."""
+    from causaltraj.data.batch import collate_samples
+    from causaltraj.eval.compare import _build
+    from causaltraj.eval.tables import atomic_write_bytes
+
+    cli = _build(config, seed, list(overrides))
+    task, dm = cli.model, cli.datamodule
+    if ckpt is not None:
+        state = torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"]
+        missing, unexpected = task.load_state_dict(state, strict=False)
+        bad = [k for k in missing if not k.startswith(("val_metrics", "test_metrics"))]
+        if bad or unexpected:
+            raise ValueError(f"checkpoint {ckpt} does not fit {config}: missing {bad[:5]}, unexpected {unexpected[:5]}")
+    stage = {"test": "test", "val": "validate", "predict": "predict", "train": "fit"}[split]
+    dm.setup(stage)
+    dataset = dm.datasets[split]
+    n = min(num, len(dataset))
+    batch = collate_samples([dataset[i] for i in range(n)])
+    task.eval()
+    torch.manual_seed(seed)
+    with torch.no_grad():
+        pred = task.model(batch)
+    paths = []
+    for i in range(n):
+        fig = scene_figure(batch, i, pred, dm.map_features)
+        paths.append(atomic_write_bytes(out / f"scene_{i:03d}_{_safe(batch.sample_ids[i])}.png", figure_png(fig, dpi)))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="causaltraj viz", description=__doc__.split("\n")[0])
+    parser.add_argument("--config", required=True)
+    parser.add_argument("--ckpt", default=None, help="trained weights (default: the config's fresh model)")
+    parser.add_argument("--out", required=True, help="folder for the PNGs")
+    parser.add_argument("--num", type=int, default=8, help="number of scenes")
+    parser.add_argument("--split", default="test", choices=["train", "val", "test", "predict"])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--dpi", type=int, default=80)
+    parser.add_argument("overrides", nargs="*", help="extra CLI overrides after --")
+    args = parser.parse_args(argv)
+    if args.num < 1:
+        parser.error("--num must be >= 1")
+    paths = render(args.config, args.ckpt, Path(args.out), args.num, args.split, args.seed, args.overrides, args.dpi)
+    for p in paths:
+        print(p)
+    return 0

@@ -1,0 +1,141 @@
+"""Scene plots, ``causaltraj viz`` and image logging (stand-in loggers: no TensorBoard, no network)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import pytest
+import torch
+from causaltraj.baselines import GRUPredictor
+from lightning.pytorch.loggers import CSVLogger, Logger
+
+from causaltraj.cli import main
+from causaltraj.data.synthetic import MAP_FEATURES
+from causaltraj.data.synthetic_datamodule import SyntheticDataModule
+from causaltraj.tasks.trajectory import TrajectoryTask
+from causaltraj.viz import (
+    PredictionPlotCallback,
+    figure_array,
+    log_scene_images,
+    plot_scene,
+    scene_figure,
+)
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+
+
+def _model() -> GRUPredictor:
+    return GRUPredictor(future_steps=12, num_modes=6, hidden_dim=16, agent_features=6, map_features=8)
+
+
+def test_plot_scene_draws_every_element_with_mode_opacity_by_probability(synthetic_batch):
+    import matplotlib.pyplot as plt
+
+    with torch.no_grad():
+        pred = _model().eval()(synthetic_batch)
+    crosswalk_col = MAP_FEATURES.index("is_crosswalk")
+    has_cw = (synthetic_batch.map_polylines[..., crosswalk_col].amax(-1) > 0.5) & synthetic_batch.map_mask
+    i = int(has_cw.any(-1).nonzero()[0, 0])  # a scene with a crosswalk
+    fig, ax = plt.subplots()
+    plot_scene(ax, synthetic_batch, i, pred, MAP_FEATURES)
+    lines = ax.get_lines()
+    orange = [ln for ln in lines if ln.get_color() == "tab:orange"]
+    assert len(orange) == pred.num_modes
+    probs = pred.probs[i].numpy()
+    alphas = sorted(ln.get_alpha() for ln in orange)
+    expected = sorted(0.2 + 0.8 * probs / probs.max())
+    np.testing.assert_allclose(alphas, expected, rtol=1e-6)
+    # the most probable mode is drawn last, fully opaque, on its own trajectory
+    np.testing.assert_allclose(orange[-1].get_xydata(), pred.trajectories[i, probs.argmax()].numpy(), rtol=1e-6)
+    green = [ln for ln in lines if ln.get_color() == "tab:green"]
+    np.testing.assert_allclose(green[0].get_xydata(), synthetic_batch.future[i].numpy(), rtol=1e-6)
+    zebra = [ln for ln in lines if ln.get_color() == "white"]
+    assert len(zebra) == int(has_cw[i].sum())
+    n_nb = int(synthetic_batch.neighbour_mask[i].sum())
+    markers = [ln for ln in lines if ln.get_marker() == "o"]
+    assert len(markers) == n_nb
+    plt.close(fig)
+
+
+def test_viz_command_writes_one_png_per_scene(tmp_path):
+    out = tmp_path / "viz"
+    assert main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(out), "--num", "3",
+                 "--", "--data.num_test", "8"]) == 0
+    pngs = sorted(out.glob("*.png"))
+    assert [p.name[:9] for p in pngs] == ["scene_000", "scene_001", "scene_002"]
+    for p in pngs:
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and 5_000 < len(data) < 200_000
+        assert p.stat().st_mode & 0o044  # readable by others (not mkstemp's 0600)
+
+
+class _Writer:
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, tuple, int]] = []
+
+    def add_image(self, tag, img, global_step=None, dataformats="CHW"):
+        self.calls.append((tag, img.shape, global_step))
+
+
+class _TensorBoardLike(Logger):
+    """Stands in for TensorBoardLogger (tensorboard is not installed here): an ``experiment`` with add_image."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._writer = _Writer()
+
+    name, version = "tb", 0
+
+    @property
+    def experiment(self):
+        return self._writer
+
+    def log_metrics(self, metrics, step=None):
+        pass
+
+    def log_hyperparams(self, params, *args, **kwargs):
+        pass
+
+
+class _WandbLike(_TensorBoardLike):
+    """Stands in for WandbLogger's ``log_image(key, images, step, caption)`` (wandb disabled, no network)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.images: list[tuple[str, list, int, list | None]] = []
+
+    def log_image(self, key, images, step=None, caption=None):
+        self.images.append((key, images, step, caption))
+
+
+def test_log_scene_images_dispatches_by_logger_kind(synthetic_batch, tmp_path):
+    img = figure_array(scene_figure(synthetic_batch, 0, size=2.0))
+    assert img.dtype == np.uint8 and img.shape[2] == 3 and img.shape[0] == img.shape[1] == 200
+    tb, wb, csv = _TensorBoardLike(), _WandbLike(), CSVLogger(tmp_path)
+    assert log_scene_images([tb, wb, csv], [img, img], step=7, captions=["a", "b"]) == 2
+    assert tb.experiment.calls == [("val/scenes/0", (3, 200, 200), 7), ("val/scenes/1", (3, 200, 200), 7)]
+    (key, images, step, caption), = wb.images
+    assert key == "val/scenes" and len(images) == 2 and step == 7 and caption == ["a", "b"]
+    assert not wb.experiment.calls  # wandb gets its own call, not the TensorBoard path
+
+
+def test_callback_logs_prediction_plots_after_validation(tmp_path):
+    logger = _WandbLike()
+    dm = SyntheticDataModule(num_train=16, num_val=8, num_test=8, batch_size=8)
+    trainer = pl.Trainer(max_epochs=2, limit_train_batches=1, limit_val_batches=1, logger=logger,
+                         callbacks=[PredictionPlotCallback(num_scenes=2)], enable_checkpointing=False,
+                         enable_progress_bar=False, num_sanity_val_steps=1, default_root_dir=tmp_path)
+    trainer.fit(TrajectoryTask(_model()), datamodule=dm)
+    assert [(k, len(imgs), s) for k, imgs, s, _ in logger.images] == [("val/scenes", 2, 1), ("val/scenes", 2, 2)]
+    first = logger.images[0][1][0]
+    assert first.dtype == np.uint8 and first.shape == (400, 400, 3)
+    # the history is drawn in black: some pixels are (near) black, most are white background
+    assert (first.sum(-1) < 60).any() and (first == 255).all(-1).mean() > 0.5
+
+
+@pytest.mark.parametrize("bad", [["--num", "0"]])
+def test_viz_rejects_bad_arguments(tmp_path, bad):
+    with pytest.raises(SystemExit):
+        main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(tmp_path), *bad])
