@@ -1,4 +1,4 @@
-"""Scene and prediction plots (matplotlib, Agg backend), ``causaltraj viz``, and image logging.
+"""Scene and prediction plots (matplotlib; files are rendered on an Agg canvas, pyplot is never switched), ``causaltraj viz``, and image logging.
 
 :func:`plot_scene` draws one scene of a :class:`~causaltraj.data.batch.SceneBatch` in the target
 frame (metres): lane polylines (grey), crosswalks (zebra stripes) and stop lines (red) where the map
@@ -25,15 +25,13 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # headless: never open a window, never need a display
-import matplotlib.pyplot as plt
 import numpy as np
 import torch
 from lightning.pytorch import Callback
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from causaltraj.data.batch import AgentType, Prediction, SceneBatch
 
@@ -133,37 +131,37 @@ def plot_scene(ax: Axes, batch: SceneBatch, index: int, prediction: Prediction |
     ax.set_xlabel("x (m, target frame)")
     ax.set_ylabel("y (m)")
     ax.set_title(title if title is not None else str(batch.sample_ids[i]), fontsize=9)
-    handles = [plt.Line2D([], [], color="black", lw=2, label="history"),
-               plt.Line2D([], [], color="tab:green", lw=2, label="ground truth"),
-               plt.Line2D([], [], color="tab:orange", lw=2, label="predicted modes (opacity ∝ p)"),
-               plt.Line2D([], [], color="tab:blue", lw=1.2, label="neighbours")]
+    handles = [Line2D([], [], color="black", lw=2, label="history"),
+               Line2D([], [], color="tab:green", lw=2, label="ground truth"),
+               Line2D([], [], color="tab:orange", lw=2, label="predicted modes (opacity ∝ p)"),
+               Line2D([], [], color="tab:blue", lw=1.2, label="neighbours")]
     ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
     return ax
 
 
 def scene_figure(batch: SceneBatch, index: int, prediction: Prediction | None = None,
                  map_features: Sequence[str] | None = None, size: float = 5.0) -> Figure:
-    """A new figure holding :func:`plot_scene` of scene ``index``."""
-    fig, ax = plt.subplots(figsize=(size, size))
-    plot_scene(ax, batch, index, prediction, map_features)
+    """A new figure (Agg canvas, outside pyplot: nothing to close, no display needed, the user's
+    pyplot backend untouched) holding :func:`plot_scene` of scene ``index``."""
+    fig = Figure(figsize=(size, size))
+    FigureCanvasAgg(fig)
+    plot_scene(fig.add_subplot(), batch, index, prediction, map_features)
     fig.tight_layout()
     return fig
 
 
 def figure_png(fig: Figure, dpi: int = 80) -> bytes:
-    """PNG bytes of ``fig``; the figure is closed."""
+    """PNG bytes of ``fig``."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
-    plt.close(fig)
     return buffer.getvalue()
 
 
 def figure_array(fig: Figure) -> np.ndarray:
-    """``H × W × 3`` uint8 RGB pixels of ``fig``; the figure is closed."""
-    fig.canvas.draw()
-    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-    plt.close(fig)
-    return rgb
+    """``H × W × 3`` uint8 RGB pixels of ``fig`` (drawn on an Agg canvas)."""
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def log_scene_images(loggers: Sequence[object], images: Sequence[np.ndarray], step: int,

@@ -120,12 +120,12 @@ def read_cslstm_mat(path: str | Path, cfg: HighwaySampleConfig | None = None, la
     stem = path.stem.lower().removesuffix("set")
     split_code = SPLIT_OF_FILE.get(stem, 0)
     parts = []
-    for k, ds in enumerate(np.unique(traj[:, 0]).astype(np.int64)):
+    for ds in np.unique(traj[:, 0]).astype(np.int64):
         if not 1 <= ds <= len(tracks):
             raise HighwayFormatError(f"{path}: dataset id {ds} has no row in tracks ({len(tracks)} datasets)")
         sel = np.flatnonzero(traj[:, 0] == ds)
         rec = _recording(path, ds, tracks[ds - 1], traj[sel], cols, rate_hz)
-        parts.append(_samples(path, rec, traj, sel, cols, cfg, split_code, k))
+        parts.append(_samples(path, rec, traj, sel, cols, cfg, split_code))
     return concat_samples(parts)
 
 
@@ -152,7 +152,7 @@ def _recording(path: Path, ds: int, cells: list[np.ndarray], rows: np.ndarray, c
 
 
 def _samples(path: Path, rec: HighwayRecording, traj: np.ndarray, sel: np.ndarray, cols: dict[str, int],
-             cfg: HighwaySampleConfig, split_code: int, index: int) -> HighwaySamples:
+             cfg: HighwaySampleConfig, split_code: int) -> HighwaySamples:
     rows = traj[sel]
     _, first, _ = _track_bounds(rec)
     first_row = np.full(int(rec.vehicle_id.max(initial=0)) + 2, -1, dtype=np.int64)
@@ -177,7 +177,7 @@ def _samples(path: Path, rec: HighwayRecording, traj: np.ndarray, sel: np.ndarra
     lateral = rows[:, cols["lat"]].astype(np.int64) - 1  # 1 keep, 2 left, 3 right → LateralManeuver
     longitudinal = rows[:, cols["lon"]].astype(np.int64) - 1
     out = assemble(rec, pos, lateral, longitudinal, np.full(len(rows), split_code), sample,
-                   first_row[nbr_vid], cell, cfg, index)
+                   first_row[nbr_vid], cell, cfg)
     out.line = out.line.copy()
     out.line[pos] = sel + 1  # sample ids name the traj row
     return out

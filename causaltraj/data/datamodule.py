@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from typing import Any, Literal
 
@@ -51,6 +52,48 @@ class EvenUnrepeatedDistributedSampler(DistributedSampler):
 
     def __len__(self) -> int:
         return self.num_batches
+
+
+class ResumableDataLoader(DataLoader):
+    """A DataLoader over a ``DistributedSampler`` (``drop_last=False``) with the ``state_dict`` /
+    ``load_state_dict`` interface that Lightning stores in checkpoints: the epoch and the number
+    of batches already yielded in it. After ``load_state_dict``, the next iteration of that epoch
+    skips those batches (at the index level, no sample is loaded for nothing); ``len`` stays the
+    full epoch length, as Lightning expects. Counting happens in the main process, so it is exact
+    with worker processes too."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if not isinstance(self.sampler, DistributedSampler) or self.batch_size is None:
+            raise TypeError("ResumableDataLoader needs a DistributedSampler and a batch_size")
+        self._yielded = 0
+        self._skip: tuple[int, int] | None = None  # (epoch, batches) to skip at the next iteration
+
+    def __iter__(self):
+        sampler: DistributedSampler = self.sampler  # type: ignore[assignment]
+        skip = 0
+        if self._skip is not None and self._skip[0] == sampler.epoch:
+            skip = self._skip[1]
+        self._skip = None
+        self._yielded = skip
+        if skip == 0:
+            inner = super().__iter__()
+        else:  # a loader over the remaining indices of this epoch's permutation
+            rest = list(sampler)[skip * int(self.batch_size):]
+            inner = iter(DataLoader(self.dataset, batch_size=self.batch_size, sampler=rest,
+                                    collate_fn=self.collate_fn, num_workers=self.num_workers,
+                                    pin_memory=self.pin_memory))
+        for batch in inner:
+            self._yielded += 1
+            yield batch
+
+    def state_dict(self) -> dict[str, int]:
+        return {"epoch": int(self.sampler.epoch), "batches": int(self._yielded)}  # type: ignore[attr-defined]
+
+    def load_state_dict(self, state: dict[str, int]) -> None:
+        epoch, batches = int(state["epoch"]), int(state["batches"])
+        self.sampler.set_epoch(epoch)  # type: ignore[attr-defined]
+        self._skip = (epoch, batches) if 0 < batches < len(self) else None
 
 
 class _IndexedBatches(Dataset):
@@ -147,23 +190,35 @@ class TrajectoryDataModule(pl.LightningDataModule):
         return batch
 
     def _loader(self, split: Split, shuffle: bool) -> DataLoader:
-        """The loader of ``split``. On one process (or for ``train``/``predict``, where Lightning's own
-        samplers are right: training may repeat samples, predict is unrepeated) it is a plain
-        DataLoader. For ``val``/``test`` under a multi-process trainer it batches with
-        :class:`EvenUnrepeatedDistributedSampler`, so every sample is evaluated exactly once and
-        every rank runs the same number of batches (DDP broadcasts buffers in every forward, so
-        uneven batch counts would deadlock models with buffers)."""
+        """The loader of ``split``.
+
+        * ``train``: a :class:`ResumableDataLoader` over a ``DistributedSampler`` (one replica on one
+          process): the order of epoch ``e`` is a permutation seeded by ``seed_everything``'s seed
+          + ``e``, independent of the global random state, and a run resumed from a mid-epoch
+          checkpoint continues with the batches the interrupted run had not yet seen.
+        * ``val``/``test`` under a multi-process trainer: batches of
+          :class:`EvenUnrepeatedDistributedSampler`, so every sample is evaluated exactly once and
+          every rank runs the same number of batches (DDP broadcasts buffers in every forward, so
+          uneven batch counts would deadlock models with buffers).
+        * otherwise (one process, or ``predict``, where Lightning's own sampler is unrepeated) a
+          plain DataLoader.
+        """
         dataset = self._dataset(split)
         collate = SampleCollator(require_future=split != "predict")
         common: dict[str, Any] = {"num_workers": self.num_workers, "pin_memory": self.pin_memory,
                                   "persistent_workers": self.num_workers > 0}
         trainer = self.trainer
         world = 1 if trainer is None else int(trainer.world_size)
-        if split in ("val", "test") and world > 1 and trainer is not None:
-            sampler = EvenUnrepeatedDistributedSampler(dataset, self.batch_size, num_replicas=world,
-                                                       rank=int(trainer.global_rank))
+        rank = 0 if trainer is None else int(trainer.global_rank)
+        if split == "train":
+            sampler = DistributedSampler(dataset, num_replicas=world, rank=rank, shuffle=shuffle,
+                                         seed=int(os.environ.get("PL_GLOBAL_SEED", "0")))
+            return ResumableDataLoader(dataset, batch_size=self.batch_size, sampler=sampler,
+                                       collate_fn=collate, **common)
+        if split in ("val", "test") and world > 1:
+            batches = EvenUnrepeatedDistributedSampler(dataset, self.batch_size, num_replicas=world, rank=rank)
             # batch_size=None: the sampler yields whole batches of indices, _IndexedBatches fetches them
-            return DataLoader(_IndexedBatches(dataset), batch_size=None, sampler=sampler,
+            return DataLoader(_IndexedBatches(dataset), batch_size=None, sampler=batches,
                               collate_fn=collate, **common)
         return DataLoader(dataset, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate, **common)
 

@@ -219,7 +219,7 @@ def select_targets(rec: HighwayRecording, cfg: HighwaySampleConfig) -> np.ndarra
 
 def assemble(rec: HighwayRecording, targets: np.ndarray, lateral: np.ndarray, longitudinal: np.ndarray,
              split: np.ndarray, pair_sample: np.ndarray, pair_row: np.ndarray, pair_cell: np.ndarray,
-             cfg: HighwaySampleConfig, recording_index: int = 0) -> HighwaySamples:
+             cfg: HighwaySampleConfig) -> HighwaySamples:
     """Resolve history / future steps of targets and neighbours to rows (−1 = missing step).
 
     ``pair_*`` (sorted by sample) give each sample's neighbours: their row at the sample's frame
@@ -241,7 +241,7 @@ def assemble(rec: HighwayRecording, targets: np.ndarray, lateral: np.ndarray, lo
     future = resolve(targets, t_frame, ahead)
     nbr_hist = resolve(pair_row, t_frame[pair_sample], past)
     offsets = np.r_[0, np.cumsum(np.bincount(pair_sample, minlength=len(targets)))].astype(np.int64)
-    rid = np.full(len(rec), recording_index, dtype=np.int64)
+    rid = np.zeros(len(rec), dtype=np.int64)  # one recording: index 0 (concat_samples shifts)
     return HighwaySamples(
         lat=rec.lat, lon=rec.lon, lane=rec.lane, agent_type=rec.agent_type, vehicle_id=rec.vehicle_id,
         frame=rec.frame, line=rec.line, recording=rid, target=targets.astype(np.int64),
@@ -253,19 +253,19 @@ def assemble(rec: HighwayRecording, targets: np.ndarray, lateral: np.ndarray, lo
         polyline_mask=None if rec.polyline_mask is None else rec.polyline_mask[None])
 
 
-def build_samples(rec: HighwayRecording, cfg: HighwaySampleConfig | None = None,
-                  recording_index: int = 0) -> HighwaySamples:
+def build_samples(rec: HighwayRecording, cfg: HighwaySampleConfig | None = None) -> HighwaySamples:
     """All samples of one recording by the CS-LSTM rules (module docstring)."""
     cfg = cfg or HighwaySampleConfig()
     targets = select_targets(rec, cfg)
     lateral, longitudinal = maneuver_labels(rec, targets, cfg)
     pair_sample, pair_row, pair_cell = grid_neighbours(rec, targets, cfg)
     return assemble(rec, targets, lateral, longitudinal, split_of(rec, targets, cfg), pair_sample, pair_row,
-                    pair_cell, cfg, recording_index)
+                    pair_cell, cfg)
 
 
 def concat_samples(parts: Sequence[HighwaySamples]) -> HighwaySamples:
-    """Concatenate per-recording samples; row indices and recording ids are shifted."""
+    """Concatenate samples (each part numbering its recordings from 0); row indices, neighbour
+    offsets and recording ids are shifted."""
     if not parts:
         raise ValueError("concat_samples: no recordings given")
     row_shift = np.cumsum([0] + [len(p.lat) for p in parts[:-1]])
@@ -279,8 +279,8 @@ def concat_samples(parts: Sequence[HighwaySamples]) -> HighwaySamples:
     for name in ("lat", "lon", "lane", "agent_type", "vehicle_id", "frame", "line", "lateral", "longitudinal",
                  "split", "neighbour_cell"):
         out[name] = np.concatenate([getattr(p, name) for p in parts])
-    out["recording"] = np.concatenate([p.recording - p.recording.min(initial=0) + rec_shift[k]
-                                       if len(p.recording) else p.recording for k, p in enumerate(parts)])
+    # each part numbers its recordings 0..n-1
+    out["recording"] = np.concatenate([np.asarray(p.recording) + rec_shift[k] for k, p in enumerate(parts)])
     for name in ("target", "history", "future", "neighbour_history"):
         out[name] = np.concatenate([rows(getattr(p, name), k) for k, p in enumerate(parts)])
     out["neighbour_offsets"] = np.concatenate(

@@ -65,4 +65,4 @@ def samples_from_file(dataset: str, path: str | Path, cfg: HighwaySampleConfig,
     if dataset == "mocad":
         raise ValueError(f"{path}: MoCAD is read from CS-LSTM-layout .mat files only")
     recs = read_highd(path) if dataset == "highd" else read_ngsim(path, geometry=geometry)
-    return concat_samples([build_samples(rec, cfg, k) for k, rec in enumerate(recs)])
+    return concat_samples([build_samples(rec, cfg) for rec in recs])

@@ -2,7 +2,7 @@
 
 :class:`LaneIndex` discretises every lane and lane connector of one map once (``NuScenesMap.
 discretize_lanes``, 1 m by default), flags each pose that lies on a stop line or a pedestrian crossing
-(shapely point-in-polygon over the map's ``stop_line`` / ``ped_crossing`` polygons) and keeps the lane
+(shapely point-in-polygon, boundary included, over the map's ``stop_line`` / ``ped_crossing`` polygons) and keeps the lane
 successor connectivity (``NuScenesMap.connectivity[token]['outgoing']``). :meth:`LaneIndex.around`
 then selects, for one agent, the poses inside a box of the target frame, cuts every lane into
 segments of at most ``max_points`` consecutive poses (PGP's lane nodes) and returns them with their
@@ -64,7 +64,7 @@ class LaneIndex:
             if not polys or len(flat) == 0:
                 return np.zeros(len(flat), dtype=np.float32)
             union = shapely.union_all(polys)
-            return shapely.contains_xy(union, self.xy[:, 0], self.xy[:, 1]).astype(np.float32)
+            return shapely.intersects_xy(union, self.xy[:, 0], self.xy[:, 1]).astype(np.float32)
 
         self.is_stop_line, self.is_crosswalk = on("stop_line"), on("ped_crossing")
         index = {t: i for i, t in enumerate(tokens)}

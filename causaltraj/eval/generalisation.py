@@ -203,14 +203,14 @@ def matrix(cells: list[Cell], model: str, domains: list[str], metric: str) -> np
 
 
 def heatmap_png(cells: list[Cell], domains: list[str], metric: str) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     models = list(dict.fromkeys(c.model for c in cells))
     n = len(domains)
-    fig, axes = plt.subplots(1, len(models), figsize=(1.2 + 1.3 * n * len(models), 1.0 + 1.1 * n), squeeze=False)
+    fig = Figure(figsize=(1.2 + 1.3 * n * len(models), 1.0 + 1.1 * n))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(models), squeeze=False)
     for ax, model in zip(axes[0], models, strict=True):
         m = matrix(cells, model, domains, metric)
         im = ax.imshow(m, cmap="viridis_r")
@@ -226,7 +226,6 @@ def heatmap_png(cells: list[Cell], domains: list[str], metric: str) -> bytes:
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
     return buffer.getvalue()
 
 
