@@ -17,7 +17,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from causaltraj.data.highway import HighwayFormatError
-from causaltraj.data.highway_cache import cache_dir, cache_key, cache_size_bytes, read_cache, write_cache
+from causaltraj.data.highway_cache import (
+    cache_dir,
+    cache_key,
+    cache_size_bytes,
+    read_cache,
+    write_cache,
+)
 from causaltraj.data.highway_dataset import build_samples_from_inputs
 from causaltraj.data.highway_samples import SPLITS, HighwaySampleConfig
 from causaltraj.data.highway_sources import DATASETS, discover_inputs

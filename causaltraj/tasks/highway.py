@@ -91,8 +91,8 @@ class HighwayTask(TrajectoryTask):
                                 compute_groups=False)
 
     def _metric_inputs(self, pred: Prediction, batch: SceneBatch) -> dict[str, Tensor]:
-        return dict(traj=select_trajectory(pred, batch, self.maneuver_selection), target=batch.future,
-                    mask=batch.future_mask)
+        return {"traj": select_trajectory(pred, batch, self.maneuver_selection), "target": batch.future,
+                    "mask": batch.future_mask}
 
     def _log_epoch(self, metrics: MetricCollection) -> None:
         stage = metrics.prefix.rstrip("/")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-import ngsim_fixture  # noqa: E402
+import ngsim_fixture
 
 FRAMES = range(40, 141, 10)
 MATLAB_HEADER = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Sat Dec 12 00:00:00 2026 HDF5 schema 1.00 ."

@@ -84,9 +84,9 @@ def write_csv(path: Path, location: str = "us-101") -> Path:
         for k in range(n):
             total = f'"{n:,}"' if n >= 1000 else str(n)
             rows.append((int(tr["frame"][k]), tr["vid"],
-                         f"{tr['vid']},{int(tr['frame'][k])},{total},{1118846980200 + 100 * int(tr['frame'][k])},"
+                         (f"{tr['vid']},{int(tr['frame'][k])},{total},{1118846980200 + 100 * int(tr['frame'][k])},"
                          f"{tr['x'][k]:.3f},{tr['y'][k]:.3f},{glob[k, 0]:.3f},{glob[k, 1]:.3f},15,6.5,2,"
-                         f"{vel[k]:.2f},0,{tr['lane'][k]},0,0,0,0,2,0,0,0,0,0,{location}"))
+                         f"{vel[k]:.2f},0,{tr['lane'][k]},0,0,0,0,2,0,0,0,0,0,{location}")))
     rows.sort(key=lambda r: (r[0], r[1]))  # frame order, as the published files
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", encoding="utf-8-sig", newline="") as fh:
