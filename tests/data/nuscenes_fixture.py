@@ -16,7 +16,7 @@ x ∈ [98, 100], y ∈ [-2, 2]; a pedestrian crossing x ∈ [103, 107], y ∈ [-
 polygon the whole road.
 
 Scenes (20 samples each, 2 Hz, :data:`SCENES`): per scene an eastbound vehicle going straight, one
-turning left (E1 → CL → N1), a westbound vehicle, a pedestrian on the crossing and a vehicle that
+turning left (E1 → CL → N1), a westbound vehicle, a pedestrian on the crossing and a westbound vehicle that
 appears only at sample 3 (1 s of past at sample 5: the "short past" case). Speeds differ by
 region (boston-seaport vehicles drive ``SPEED_FACTOR`` faster), which the KS test must detect.
 The prediction split lists every vehicle (pedestrians never, as in the challenge) at samples 4..7
@@ -190,7 +190,7 @@ def agent_tracks(scene: str, location: str) -> list[dict]:
     route("straight", ["E1", "CE", "E2"], 5.0, (7.0 + jitter) * f, acc=0.3)
     route("turner", ["E1", "CL", "N1"], 60.0, 5.0 * f, acc=-0.2)
     route("westbound", ["W1"], 20.0, (6.0 + jitter) * f)
-    route("late", ["E1", "CE", "E2"], 30.0, 6.0 * f, first=LATE_START)
+    route("late", ["W1"], 110.0, 6.0 * f, first=LATE_START)
     ped = {i: (bx + 105.0, by - 3.0 + 1.2 * f * i * 0.5, math.pi / 2) for i in range(N_SAMPLES)}
     agents.append({"name": "pedestrian", "category": "human.pedestrian.adult", "size": [0.6, 0.6, 1.7],
                    "poses": ped})
