@@ -284,23 +284,29 @@ class CurvatureNoise(BatchTransform):
     stay zero. The paper uses α ∈ {1, 2} as a training augmentation and α ∈ {8, 16} at test, with
     positions in metres; note that this makes σ_t ≥ α metres.
 
-    Derived kinematics are *recomputed consistently*: the canonical features are linear in the
-    positions, so the ``vx, vy`` / ``ax, ay`` columns (found by name) receive
+    Derived kinematics are by default *recomputed consistently*: the canonical features are linear in
+    the positions, so the ``vx, vy`` / ``ax, ay`` columns (found by name) receive
     :func:`~causaltraj.data.batch.agent_features_from_positions` of the noise itself, i.e. they equal
-    the features a reader would derive from the noisy positions. Other columns are left unchanged.
+    the features a reader would derive from the noisy positions (finite differences amplify the noise:
+    velocity noise ≈ √2·σ/dt, acceleration noise ≈ √6·σ/dt²). ``rederive_kinematics=False`` perturbs
+    the positions only and keeps the clean velocity/acceleration columns (as a tracker that reports
+    filtered kinematics beside noisy detections). Other columns are left unchanged.
 
     Args:
         alpha: noise magnitude α (m); 0 leaves the batch unchanged.
         delta: the step offset δ of the curvature term.
         dt: step length (s) for the derived velocity/acceleration columns; ``None`` estimates it from
             each batch (:func:`_estimate_dt`). Unused when the features have no velocity columns.
+        rederive_kinematics: recompute ``vx, vy, ax, ay`` from the noisy positions (default) or keep them.
     """
 
-    def __init__(self, alpha: float = 8.0, delta: int = 1, dt: float | None = None) -> None:
+    def __init__(self, alpha: float = 8.0, delta: int = 1, dt: float | None = None,
+                 rederive_kinematics: bool = True) -> None:
         super().__init__()
         if alpha < 0 or delta < 1 or (dt is not None and dt <= 0):
             raise ValueError(f"CurvatureNoise: need alpha >= 0, delta >= 1, dt > 0; got {alpha}, {delta}, {dt}")
         self.alpha, self.delta, self.dt = float(alpha), int(delta), dt
+        self.rederive_kinematics = rederive_kinematics
 
     def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
         if self.alpha == 0:
@@ -311,7 +317,7 @@ class CurvatureNoise(BatchTransform):
         out = feats.clone()
         out[..., :2] = feats[..., :2] + noise
         index = {name: i for i, name in enumerate(self.agent_features)}
-        if "vx" in index and "vy" in index:
+        if self.rederive_kinematics and "vx" in index and "vy" in index:
             dt = self.dt if self.dt is not None else _estimate_dt(feats, mask, (index["vx"], index["vy"]))
             derived = agent_features_from_positions(noise, mask, dt)  # x, y, vx, vy, ax, ay of the noise
             for k, name in enumerate(("vx", "vy", "ax", "ay")):

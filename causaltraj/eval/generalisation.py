@@ -1,7 +1,7 @@
 """``causaltraj eval generalisation``: train on each domain, test on every domain (paper Figure 4).
 
 For each model config and each training domain ``d`` the model is trained on ``d`` (or loaded with
-``--ckpts d=PATH``) and tested on every domain ``e``; the matrix entry (d, e) is the test metric. The
+``--ckpts [MODEL/]d=PATH``) and tested on every domain ``e``; the matrix entry (d, e) is the test metric. The
 diagonal is the in-domain test. Beside the matrix, two-sample Kolmogorov–Smirnov statistics compare
 the domains' test splits on behaviour features (target speed at the last observed step, distance
 travelled over the future, mean absolute heading change of the future), as the paper does to show
@@ -270,8 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domains", nargs="+", default=None, help="default: source shifted (synthetic)")
     parser.add_argument("--train-attr", default=None, help="datamodule attribute selecting the training domain")
     parser.add_argument("--test-attr", default=None, help="datamodule attribute selecting the test domain")
-    parser.add_argument("--ckpts", nargs="*", default=[], metavar="DOMAIN=PATH",
-                        help="checkpoints trained on a domain (one config only); other domains are trained")
+    parser.add_argument("--ckpts", nargs="*", default=[], metavar="[MODEL/]DOMAIN=PATH",
+                        help="checkpoints already trained on a domain (MODEL: the run's name, needed with "
+                             "several configs); the other (model, domain) pairs are trained")
     parser.add_argument("--metric", default="minADE_5", help="metric of the matrix and heatmap")
     parser.add_argument("--no-ks", action="store_true", help="skip the Kolmogorov–Smirnov statistics")
     parser.add_argument("--seed", type=int, default=0)
@@ -279,9 +280,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="runs/eval/generalisation")
     parser.add_argument("overrides", nargs="*", help="extra CLI overrides for every config, after --")
     args = parser.parse_args(argv)
-    ckpts = dict(p.split("=", 1) for p in args.ckpts)
-    if ckpts and len(args.configs) != 1:
-        parser.error("--ckpts applies to a single config")
+    names = [parse_run(spec)[0] for spec in args.configs]
+    ckpts: dict[str, dict[str, str]] = {n: {} for n in names}
+    for item in args.ckpts:
+        key, sep, path = item.partition("=")
+        model, _, domain = key.rpartition("/")
+        if not sep or not domain or (not model and len(names) != 1) or (model and model not in ckpts):
+            parser.error(f"--ckpts {item!r}: expected [MODEL/]DOMAIN=PATH with MODEL one of {names}")
+        ckpts[model or names[0]][domain] = path
     domains = args.domains or list(SyntheticDomains.default)
     if len(domains) < 2:
         parser.error("need at least two domains")
@@ -292,7 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     cells: list[Cell] = []
     for i, spec in enumerate(args.configs):
         print(f"[generalisation] {i + 1}/{len(args.configs)}: {spec}", flush=True)
-        cells += run_model(spec, domains, args.seed, overrides, ckpts, out, args.train_attr, args.test_attr)
+        cells += run_model(spec, domains, args.seed, overrides, ckpts[names[i]], out, args.train_attr,
+                           args.test_attr)
     ks_rows = [] if args.no_ks else domain_ks(args.configs[0], domains, args.seed, list(args.overrides),
                                               args.train_attr, args.test_attr)
     paths = write_outputs(cells, domains, args.metric, ks_rows, out)

@@ -5,7 +5,9 @@ runs with the condition's transform appended to the datamodule's ``eval_transfor
 datamodule's ``transform_seed``, so every model sees the same perturbed inputs):
 
 * ``clean``: the test split as it is;
-* ``noise:A``: :class:`~causaltraj.data.transforms.CurvatureNoise` with α = A (paper: 8, 16);
+* ``noise:A``: :class:`~causaltraj.data.transforms.CurvatureNoise` with α = A (paper: 8, 16),
+  velocities/accelerations re-derived from the noisy positions; ``noise:A:positions`` perturbs the
+  positions only;
 * ``drop:F``: :class:`~causaltraj.data.transforms.DropFrames` with fraction F (paper: 0.2, 0.4).
 
 Writes ``robustness.md`` (``minADE_5/minFDE_5`` per model × condition as in the paper, then the
@@ -40,20 +42,26 @@ class Condition:
 
 
 def parse_condition(spec: str, delta: int = 1, dt: float | None = None) -> Condition:
-    """``clean`` | ``noise:ALPHA`` | ``drop:FRACTION`` → :class:`Condition`."""
+    """``clean`` | ``noise:ALPHA`` | ``noise:ALPHA:positions`` | ``drop:FRACTION`` → :class:`Condition`
+    (``:positions``: noisy positions, clean velocity/acceleration columns)."""
     kind, _, value = spec.partition(":")
     try:
         if kind == "clean" and not value:
             return Condition(spec, "clean", None)
         if kind == "noise":
-            alpha = float(value)
-            return Condition(spec, f"noise α={alpha:g}", CurvatureNoise(alpha=alpha, delta=delta, dt=dt))
+            alpha_text, _, mode = value.partition(":")
+            if mode not in ("", "positions"):
+                raise ValueError(f"unknown noise mode {mode!r} (only 'positions')")
+            alpha = float(alpha_text)
+            label = f"noise α={alpha:g}" + (" (positions only)" if mode else "")
+            return Condition(spec, label, CurvatureNoise(alpha=alpha, delta=delta, dt=dt,
+                                                         rederive_kinematics=not mode))
         if kind == "drop":
             fraction = float(value)
             return Condition(spec, f"drop {100 * fraction:g} %", DropFrames(fraction))
     except ValueError as exc:
         raise ValueError(f"condition {spec!r}: {exc}") from exc
-    raise ValueError(f"condition {spec!r}: expected clean, noise:ALPHA or drop:FRACTION")
+    raise ValueError(f"condition {spec!r}: expected clean, noise:ALPHA[:positions] or drop:FRACTION")
 
 
 @dataclass
@@ -155,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="configs (or NAME::CONFIG::OVERRIDES run specs, as `causaltraj compare`)")
     parser.add_argument("--ckpts", nargs="*", default=None, help="one checkpoint per config (else train)")
     parser.add_argument("--conditions", nargs="+", default=list(DEFAULT_CONDITIONS),
-                        help="clean, noise:ALPHA, drop:FRACTION (default: the paper's five)")
+                        help="clean, noise:ALPHA[:positions], drop:FRACTION (default: the paper's five)")
     parser.add_argument("--metrics", nargs="+", default=["minADE_5", "minFDE_5"], help="metrics in the cells")
     parser.add_argument("--delta", type=int, default=1, help="step offset δ of the curvature term")
     parser.add_argument("--seed", type=int, default=0)

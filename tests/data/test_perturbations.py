@@ -127,3 +127,9 @@ def test_bad_arguments_raise():
         DropFrames(1.0)
     with pytest.raises(ValueError, match="alpha"):
         CurvatureNoise(alpha=-1)
+
+
+def test_positions_only_noise_keeps_the_kinematics_columns(batch10):
+    out = CurvatureNoise(alpha=2.0, dt=0.5, rederive_kinematics=False)(batch10, _gen(5))
+    assert torch.equal(out.target_history[..., 2:], batch10.target_history[..., 2:])
+    assert not torch.equal(out.target_history[..., :2], batch10.target_history[..., :2])

@@ -69,6 +69,8 @@ def test_conditions_parse_and_reject_nonsense():
     assert isinstance(parse_condition("noise:8").transform, CurvatureNoise)
     drop = parse_condition("drop:0.4")
     assert isinstance(drop.transform, DropFrames) and drop.transform.fraction == 0.4 and drop.label == "drop 40 %"
-    for bad in ("noise", "drop:1.5", "blur:3", "clean:1"):
+    assert "positions only" in parse_condition("noise:8:positions").label
+    assert not parse_condition("noise:8:positions").transform.rederive_kinematics
+    for bad in ("noise", "drop:1.5", "blur:3", "clean:1", "noise:8:velocity"):
         with pytest.raises(ValueError, match="condition"):
             parse_condition(bad)
