@@ -2,10 +2,10 @@
 
 For each model config and each training domain ``d`` the model is trained on ``d`` (or loaded with
 ``--ckpts [MODEL/]d=PATH``) and tested on every domain ``e``; the matrix entry (d, e) is the test metric. The
-diagonal is the in-domain test. Beside the matrix, two-sample Kolmogorov–Smirnov statistics compare
-the domains' test splits on behaviour features (target speed at the last observed step, distance
-travelled over the future, mean absolute heading change of the future), as the paper does to show
-that its regions differ.
+diagonal is the in-domain test. Beside the matrix, two-sample Kolmogorov–Smirnov tests compare the
+domains' test splits on per-step speed, acceleration and curvature of the targets (the statistics of
+``causaltraj domain-stats``, :mod:`causaltraj.eval.domain_statistics`), as the paper does to show that
+its regions differ.
 
 How domains are selected:
 
@@ -30,12 +30,10 @@ from __future__ import annotations
 
 import argparse
 import io
-import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from causaltraj.eval.compare import _build, evaluate_test, failure_message, fit_or_load, parse_run
 from causaltraj.eval.tables import (
@@ -132,62 +130,38 @@ def run_model(spec: str, domains: list[str], seed: int, overrides: list[str], ck
     return cells
 
 
-# ---- domain statistics
+# ---- domain statistics (the KS machinery of ``causaltraj domain-stats``)
 
 
-def behaviour_features(dm, split: str = "test") -> dict[str, np.ndarray]:
-    """Per-sample behaviour features of a datamodule's split (its loader, no transforms):
-    ``speed`` (m/s, target at the last observed step, from the ``vx, vy`` columns or the last
-    displacement / 1 step), ``travel`` (m, distance from the origin to the last valid future
-    point) and ``turn`` (rad, mean absolute heading change between future steps)."""
-    dm.setup("test" if split == "test" else "validate")
-    loader = dm.test_dataloader() if split == "test" else dm.val_dataloader()
-    names = list(dm.agent_features)
-    out: dict[str, list[np.ndarray]] = {"speed": [], "travel": [], "turn": []}
-    for batch in loader:
-        hist = batch.target_history
-        if "vx" in names and "vy" in names:
-            v = hist[:, -1, [names.index("vx"), names.index("vy")]]
-        else:
-            v = hist[:, -1, :2] - hist[:, -2, :2]
-        fut, mask = batch.future, batch.future_mask
-        last = (mask.long().cumsum(1) == mask.long().sum(1, keepdim=True)) & mask
-        end = (fut * last.unsqueeze(-1)).sum(1)
-        step = torch.diff(torch.cat([fut.new_zeros(fut.shape[0], 1, 2), fut], 1), dim=1)
-        ang = torch.atan2(step[..., 1], step[..., 0])
-        dang = torch.remainder(torch.diff(ang, dim=1) + torch.pi, 2 * torch.pi) - torch.pi
-        ok = mask[:, 1:] & mask[:, :-1] & (step[:, 1:].norm(dim=-1) > 0.1) & (step[:, :-1].norm(dim=-1) > 0.1)
-        turn = (dang.abs() * ok).sum(1) / ok.sum(1).clamp(min=1)
-        out["speed"].append(v.norm(dim=-1).numpy())
-        out["travel"].append(end.norm(dim=-1).numpy())
-        out["turn"].append(turn.numpy())
-    return {k: np.concatenate(v) for k, v in out.items()}
+def domain_behaviour(dm, dt: float) -> dict[str, np.ndarray]:
+    """Per-step speed / acceleration / curvature of every target in the datamodule's test split
+    (history followed by future), by :func:`causaltraj.eval.domain_statistics.collect_from_loader`;
+    the split is one domain, so the per-domain-id groups are merged."""
+    from causaltraj.eval.domain_statistics import STATISTICS, collect_from_loader
 
-
-def ks_table(features: dict[str, dict[str, np.ndarray]]) -> list[list[object]]:
-    """Rows (domain a, domain b, feature, KS statistic, p-value) for every pair of domains."""
-    from scipy.stats import ks_2samp
-
-    rows: list[list[object]] = []
-    for a, b in itertools.combinations(list(features), 2):
-        for feat in features[a]:
-            res = ks_2samp(features[a][feat], features[b][feat])
-            rows.append([a, b, feat, float(res.statistic), float(res.pvalue)])
-    return rows
+    dm.setup("test")
+    groups = collect_from_loader(dm.test_dataloader(), dt)
+    return {s: np.concatenate([g[s] for g in groups.values()]) for s in STATISTICS}
 
 
 def domain_ks(spec: str, domains: list[str], seed: int, overrides: list[str], train_attr: str | None,
-              test_attr: str | None) -> list[list[object]]:
-    _name, config, own = parse_run(spec)
-    cli = _build(config, seed, [*own, *overrides])
-    dm = cli.datamodule
+              test_attr: str | None, dt: float | None = None) -> list[dict[str, object]]:
+    """KS rows (:func:`causaltraj.eval.domain_statistics.ks_table`) between the domains' test splits."""
+    from causaltraj.eval.domain_statistics import ks_table
+    from causaltraj.eval.robustness import datamodule_dt
+
+    _, config, own = parse_run(spec)
+    dm = _build(config, seed, [*own, *overrides]).datamodule
+    dt = dt or datamodule_dt(dm)
+    if dt is None:
+        raise ValueError(f"{type(dm).__name__} exposes no step length: pass --dt (seconds) or --no-ks")
     adapter = domain_adapter(dm, train_attr, test_attr)
-    feats = {}
+    per_domain = {}
     for d in domains:
         adapter.train_on(dm, d)
         adapter.test_on(dm, d, d)
-        feats[d] = behaviour_features(dm)
-    return ks_table(feats)
+        per_domain[d] = domain_behaviour(dm, dt)
+    return ks_table(per_domain)
 
 
 # ---- outputs
@@ -229,7 +203,7 @@ def heatmap_png(cells: list[Cell], domains: list[str], metric: str) -> bytes:
     return buffer.getvalue()
 
 
-def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: list[list[object]],
+def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: list[dict[str, object]],
                   out_dir: Path) -> dict[str, Path]:
     models = list(dict.fromkeys(c.model for c in cells))
     md: list[str] = []
@@ -244,9 +218,11 @@ def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: l
             md += [(f"mean in-domain {diag.mean():.3f}, mean cross-domain {off.mean():.3f} "
                    f"({100 * (off.mean() / diag.mean() - 1):+.1f} %)"), ""]
     if ks_rows:
-        md += ["Kolmogorov–Smirnov two-sample tests between the domains' test splits", "",
-               markdown_table(["domain a", "domain b", "feature", "KS statistic", "p-value"],
-                              [[a, b, f, f"{s:.3f}", f"{p:.2g}"] for a, b, f, s, p in ks_rows]), ""]
+        from causaltraj.eval.domain_statistics import to_markdown
+
+        md += [("Two-sample Kolmogorov–Smirnov tests between the domains' test splits (per-step target "
+               "speed m/s, acceleration m/s², curvature 1/m; `causaltraj domain-stats` statistics)"), "",
+               to_markdown(ks_rows)]
     errors = [f"- {c.model} train {c.train} / test {c.test}: {c.error}" for c in cells if c.error]
     if errors:
         md += ["errors:", *errors, ""]
@@ -257,8 +233,9 @@ def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: l
                          [[c.model, c.train, c.test, *[c.metrics.get(k) for k in names], c.error] for c in cells]),
     }
     if ks_rows:
-        paths["ks"] = write_csv(out_dir / "domain_ks.csv", ["domain_a", "domain_b", "feature", "ks_statistic",
-                                                            "p_value"], ks_rows)
+        from causaltraj.eval.domain_statistics import COLUMNS
+
+        paths["ks"] = write_csv(out_dir / "domain_ks.csv", list(COLUMNS), [[r[c] for c in COLUMNS] for r in ks_rows])
     if any(c.metrics for c in cells):
         paths["png"] = atomic_write_bytes(out_dir / "generalisation.png", heatmap_png(cells, domains, metric))
     return paths
@@ -275,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
                              "several configs); the other (model, domain) pairs are trained")
     parser.add_argument("--metric", default="minADE_5", help="metric of the matrix and heatmap")
     parser.add_argument("--no-ks", action="store_true", help="skip the Kolmogorov–Smirnov statistics")
+    parser.add_argument("--dt", type=float, default=None,
+                        help="step length (s) for the KS statistics when the datamodule exposes none")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-epochs", type=int, default=None)
     parser.add_argument("--out", default="runs/eval/generalisation")
@@ -301,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         cells += run_model(spec, domains, args.seed, overrides, ckpts[names[i]], out, args.train_attr,
                            args.test_attr)
     ks_rows = [] if args.no_ks else domain_ks(args.configs[0], domains, args.seed, list(args.overrides),
-                                              args.train_attr, args.test_attr)
+                                              args.train_attr, args.test_attr, args.dt)
     paths = write_outputs(cells, domains, args.metric, ks_rows, out)
     print(paths["md"].read_text())
     print(f"[generalisation] wrote {', '.join(str(p) for p in paths.values())}")

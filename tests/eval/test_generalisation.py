@@ -12,7 +12,8 @@ from scipy.stats import ks_2samp
 
 from causaltraj.cli import main
 from causaltraj.data.synthetic_datamodule import SyntheticDataModule
-from causaltraj.eval.generalisation import behaviour_features, ks_table
+from causaltraj.eval.domain_statistics import ks_table
+from causaltraj.eval.generalisation import domain_behaviour
 from causaltraj.metrics.functional import min_ade
 from causaltraj.tasks.trajectory import TrajectoryTask
 
@@ -52,22 +53,26 @@ def test_generalisation_matrix_diagonal_is_the_in_domain_test(tmp_path, monkeypa
     png = (out / "generalisation.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) < 200_000
     ks = list(csv.DictReader((out / "domain_ks.csv").open()))
-    assert {r["feature"] for r in ks} == {"speed", "travel", "turn"} and len(ks) == 3
+    assert [(r["statistic"], r["domain_a"], r["domain_b"]) for r in ks] == [
+        (s, "source", "shifted") for s in ("speed", "acceleration", "curvature")]
+    assert "Kolmogorov" in md and "| speed | source | shifted |" in md
 
 
-def test_ks_statistics_match_scipy_on_the_features():
-    feats = {}
+def test_ks_statistics_match_scipy_on_the_domains_tracks():
+    per_domain = {}
     for domain in ("source", "shifted"):
         dm = SyntheticDataModule(train_domain=domain, test_split="iid", **SIZES)
-        feats[domain] = behaviour_features(dm)
-        # speed is the norm of the last observed velocity, computed here without the loader
+        per_domain[domain] = domain_behaviour(dm, dt=0.5)
+        # speeds computed here from the samples' positions (history then future), without the loader
         ds = dm.datasets["test"]
-        speeds = np.array([float(ds[i].target_history[-1, 2:4].norm()) for i in range(len(ds))])
-        np.testing.assert_allclose(feats[domain]["speed"], speeds, rtol=1e-6)
-    rows = ks_table(feats)
-    for a, b, feature, stat, p in rows:
-        ref = ks_2samp(feats[a][feature], feats[b][feature])
-        assert stat == pytest.approx(ref.statistic) and p == pytest.approx(ref.pvalue)
+        tracks = np.stack([np.concatenate([ds[i].target_history[:, :2].numpy(), ds[i].future.numpy()])
+                           for i in range(len(ds))])
+        speeds = np.linalg.norm(np.diff(tracks, axis=1), axis=-1).ravel() / 0.5
+        np.testing.assert_allclose(np.sort(per_domain[domain]["speed"]), np.sort(speeds), rtol=1e-5)
+    rows = ks_table(per_domain)
+    for r in rows:
+        ref = ks_2samp(per_domain["source"][r["statistic"]], per_domain["shifted"][r["statistic"]])
+        assert r["ks_statistic"] == pytest.approx(ref.statistic) and r["p_value"] == pytest.approx(ref.pvalue)
     # the shifted domain has lower speed limits: its speeds differ significantly
-    speed = next(r for r in rows if r[2] == "speed")
-    assert speed[3] > 0.2
+    speed = next(r for r in rows if r["statistic"] == "speed")
+    assert speed["ks_statistic"] > 0.2 and speed["mean_b"] < speed["mean_a"]
