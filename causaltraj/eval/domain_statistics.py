@@ -7,7 +7,8 @@ least ``min_speed`` m/s), and :func:`ks_table` runs ``scipy.stats.ks_2samp`` on 
 for every statistic. :func:`main` wires it to a config:
 
     causaltraj domain-stats --config configs/nuscenes/gru.yaml --split train --output runs/nuscenes/domain_stats
-    causaltraj domain-stats --config configs/synthetic/gru.yaml --split test -- --data.test_split shifted
+    causaltraj domain-stats --config configs/synthetic/gru.yaml --split train test --group-by split -- \
+        --data.test_split shifted        # the synthetic benchmark: source (train) vs shifted (test)
 
 Arguments after ``--`` (or any unknown ``--data.*``) go to LightningCLI, which builds the datamodule
 exactly as training does. Output: ``domain_stats.md`` (markdown table) and ``domain_stats.csv`` in
@@ -117,9 +118,10 @@ def write_tables(rows: Sequence[Mapping[str, object]], output: str | Path) -> tu
 
 
 def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = None,
-                        min_speed: float = 0.5) -> dict[str, dict[str, np.ndarray]]:
+                        min_speed: float = 0.5, pool: bool = False) -> dict[str, dict[str, np.ndarray]]:
     """Statistics per domain of every target in ``loader`` (SceneBatches): history positions followed
-    by the future where it is given. Domains are named by ``domain_names[id]`` or ``domain <id>``."""
+    by the future where it is given. Domains are named by ``domain_names[id]`` or ``domain <id>``;
+    with ``pool`` every target goes into one group, ``all``."""
     xs, ms, ds = [], [], []
     for batch in loader:
         xy, mask = batch.target_history[..., :2], batch.target_history_mask
@@ -131,6 +133,8 @@ def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = 
     if not xs:
         raise ValueError("domain-stats: the loader yielded no batch")
     xy, mask, dom = np.concatenate(xs), np.concatenate(ms), np.concatenate(ds)
+    if pool:
+        return {"all": driving_statistics(xy, mask, dt, min_speed)}
     out = {}
     for d in np.unique(dom):
         name = domain_names[d] if domain_names is not None and 0 <= d < len(domain_names) else f"domain {d}"
@@ -141,7 +145,10 @@ def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = 
 def main(argv: Sequence[str]) -> int:
     p = argparse.ArgumentParser(prog="causaltraj domain-stats", description=__doc__.split("\n\n")[0])
     p.add_argument("--config", required=True, action="append", help="LightningCLI config(s) of the datamodule")
-    p.add_argument("--split", default="train", choices=["train", "val", "test"])
+    p.add_argument("--split", nargs="+", default=["train"], choices=["train", "val", "test"],
+                   help="split(s) whose targets are pooled")
+    p.add_argument("--group-by", choices=["domain", "split"], default="domain",
+                   help="compare the samples' domain ids (regions, scenes) or the splits themselves")
     p.add_argument("--output", default="runs/domain_stats")
     p.add_argument("--dt", type=float, default=None, help="seconds per step (default: the datamodule's dt)")
     p.add_argument("--min-speed", type=float, default=0.5, help="m/s below which curvature is not computed")
@@ -161,11 +168,17 @@ def main(argv: Sequence[str]) -> int:
         dt = hp.get("dt") if hasattr(hp, "get") else None
     if dt is None:
         raise SystemExit(f"domain-stats: {type(dm).__name__} does not say its step length; pass --dt")
-    dm.setup({"train": "fit", "val": "validate", "test": "test"}[args.split])
-    loader = {"train": dm.train_dataloader, "val": dm.val_dataloader, "test": dm.test_dataloader}[args.split]()
-    per_domain = collect_from_loader(loader, float(dt), getattr(dm, "domain_names", None), args.min_speed)
+    per_domain: dict[str, dict[str, np.ndarray]] = {}
+    for split in args.split:
+        dm.setup({"train": "fit", "val": "validate", "test": "test"}[split])
+        loader = {"train": dm.train_dataloader, "val": dm.val_dataloader, "test": dm.test_dataloader}[split]()
+        names = None if args.group_by == "split" else getattr(dm, "domain_names", None)
+        found = collect_from_loader(loader, float(dt), names, args.min_speed, pool=args.group_by == "split")
+        for name, stats in found.items():
+            key = split if args.group_by == "split" else (name if len(args.split) == 1 else f"{split}: {name}")
+            per_domain[key] = stats
     if len(per_domain) < 2:
-        print(f"domain-stats: the {args.split} split has a single domain ({', '.join(per_domain)}): nothing to compare")
+        print(f"domain-stats: a single group ({', '.join(per_domain)}): nothing to compare")
     rows = ks_table(per_domain)
     md, cs = write_tables(rows, args.output)
     print(to_markdown(rows), end="")

@@ -82,3 +82,14 @@ def test_command_on_the_nuscenes_fixture(tmp_path, monkeypatch, capsys):
     assert float(speed["p_value"]) < 0.01 and float(speed["ks_statistic"]) > 0.3
     assert (out / "domain_stats.md").read_text().startswith("| statistic |")
     assert not list(out.glob("*.tmp"))
+
+
+def test_command_compares_splits_of_the_synthetic_benchmark(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = Path(__file__).resolve().parents[2] / "configs" / "synthetic" / "gru.yaml"
+    assert main(["--config", str(config), "--split", "train", "test", "--group-by", "split", "--output", "out", "--",
+                 "--data.num_train", "96", "--data.num_val", "48", "--data.num_test", "96",
+                 "--data.test_split", "shifted"]) == 0
+    rows = list(csv.DictReader((tmp_path / "out" / "domain_stats.csv").open()))
+    assert [(r["domain_a"], r["domain_b"]) for r in rows] == [("train", "test")] * 3
+    assert int(rows[0]["n_a"]) > 0 and int(rows[0]["n_b"]) > 0
