@@ -131,6 +131,19 @@ class TrajectoryTask(pl.LightningModule):
         self.log("train/loss", loss.detach(), batch_size=batch.batch_size, prog_bar=True, on_step=True, on_epoch=True)
         return loss
 
+    def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
+        """Stop on a non-finite gradient before the optimizer turns it into NaN weights (the loss can
+        be finite while a gradient overflows; clipping an infinite norm gives NaN), so that no later
+        checkpoint holds NaN weights. One fused norm per step; parameter names only on failure."""
+        grads = [p.grad for p in self.parameters() if p.grad is not None]
+        if not grads or bool(torch.isfinite(torch.nn.utils.get_total_norm(grads))):
+            return
+        bad = [n for n, p in self.named_parameters() if p.grad is not None and not bool(torch.isfinite(p.grad).all())]
+        raise NonFiniteLossError(
+            f"non-finite gradient at global step {self.global_step}, epoch {self.current_epoch} in "
+            f"{len(bad)} parameter(s), e.g. {bad[:5]}; the optimizer step was not taken. Lower the learning "
+            "rate or check the inputs of this batch.")
+
     def _eval_step(self, batch: SceneBatch, metrics: MetricCollection, stage: str) -> None:
         pred = self(batch)
         if batch.future is None:
