@@ -8,8 +8,9 @@ the K predicted modes in orange, each drawn with an opacity and width that grow 
 probability (the probability is written at the end point of the three most probable modes when
 it is at least 5 %).
 
-``causaltraj viz --config FILE --ckpt CKPT --out DIR [--num N] [--split test]`` writes one PNG per
-scene (``scene_000.png`` …) for the first N scenes of a split, atomically.
+``causaltraj viz --config FILE --ckpt CKPT --out DIR [--num N | --indices I ...] [--split test]``
+writes one PNG per scene (``scene_000_<sample id>.png`` …) for the first N scenes of a split (or the
+chosen ones), atomically.
 
 :func:`log_scene_images` sends rendered scenes to the trainer's loggers: TensorBoard
 (``experiment.add_image``) and Weights & Biases (``WandbLogger.log_image``; run it with
@@ -218,8 +219,10 @@ def _safe(name: str) -> str:
 
 
 def render(config: str, ckpt: str | None, out: Path, num: int = 8, split: str = "test", seed: int = 0,
-           overrides: Sequence[str] = (), dpi: int = 80) -> list[Path]:
-    """Plot the first ``num`` scenes of ``split`` with the config's model (weights from ``ckpt``)."""
+           overrides: Sequence[str] = (), dpi: int = 80, indices: Sequence[int] | None = None,
+           prefix: str = "scene") -> list[Path]:
+    """Plot the first ``num`` scenes of ``split`` (or the scenes ``indices``) with the config's model
+    (weights from ``ckpt``); files ``{prefix}_{k:03d}_{sample id}.png`` in ``out``."""
     from causaltraj.data.batch import collate_samples
     from causaltraj.eval.compare import _build
     from causaltraj.eval.tables import atomic_write_bytes
@@ -235,8 +238,12 @@ def render(config: str, ckpt: str | None, out: Path, num: int = 8, split: str = 
     stage = {"test": "test", "val": "validate", "predict": "predict", "train": "fit"}[split]
     dm.setup(stage)
     dataset = dm.datasets[split]
-    n = min(num, len(dataset))
-    batch = collate_samples([dataset[i] for i in range(n)])
+    chosen = list(indices) if indices else list(range(min(num, len(dataset))))
+    bad = [i for i in chosen if not 0 <= i < len(dataset)]
+    if bad:
+        raise ValueError(f"--indices {bad} outside the {split} split's {len(dataset)} scenes")
+    n = len(chosen)
+    batch = collate_samples([dataset[i] for i in chosen])
     task.eval()
     torch.manual_seed(seed)
     with torch.no_grad():
@@ -244,7 +251,8 @@ def render(config: str, ckpt: str | None, out: Path, num: int = 8, split: str = 
     paths = []
     for i in range(n):
         fig = scene_figure(batch, i, pred, dm.map_features)
-        paths.append(atomic_write_bytes(out / f"scene_{i:03d}_{_safe(batch.sample_ids[i])}.png", figure_png(fig, dpi)))
+        name = f"{prefix}_{i:03d}_{_safe(batch.sample_ids[i])}.png"
+        paths.append(atomic_write_bytes(out / name, figure_png(fig, dpi)))
     return paths
 
 
@@ -253,7 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", required=True)
     parser.add_argument("--ckpt", default=None, help="trained weights (default: the config's fresh model)")
     parser.add_argument("--out", required=True, help="folder for the PNGs")
-    parser.add_argument("--num", type=int, default=8, help="number of scenes")
+    parser.add_argument("--num", type=int, default=8, help="number of scenes (the first ones)")
+    parser.add_argument("--indices", type=int, nargs="*", default=None, help="plot these scenes instead")
+    parser.add_argument("--prefix", default="scene", help="file name prefix")
     parser.add_argument("--split", default="test", choices=["train", "val", "test", "predict"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--dpi", type=int, default=80)
@@ -261,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.num < 1:
         parser.error("--num must be >= 1")
-    paths = render(args.config, args.ckpt, Path(args.out), args.num, args.split, args.seed, args.overrides, args.dpi)
+    paths = render(args.config, args.ckpt, Path(args.out), args.num, args.split, args.seed, args.overrides, args.dpi,
+                   args.indices, args.prefix)
     for p in paths:
         print(p)
     return 0

@@ -64,7 +64,11 @@ def test_viz_command_writes_one_png_per_scene(tmp_path):
     assert main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(out), "--num", "3",
                  "--", "--data.num_test", "8"]) == 0
     pngs = sorted(out.glob("*.png"))
-    assert [p.name[:9] for p in pngs] == ["scene_000", "scene_001", "scene_002"]
+    assert [p.name for p in pngs] == [f"scene_00{i}_synthetic_source-test_{i}.png" for i in range(3)]
+    assert main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(out), "--indices", "5", "2",
+                 "--prefix", "pick", "--", "--data.num_test", "8"]) == 0
+    assert sorted(p.name for p in out.glob("pick_*.png")) == ["pick_000_synthetic_source-test_5.png",
+                                                            "pick_001_synthetic_source-test_2.png"]
     for p in pngs:
         data = p.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and 5_000 < len(data) < 200_000
@@ -135,7 +139,9 @@ def test_callback_logs_prediction_plots_after_validation(tmp_path):
     assert (first.sum(-1) < 60).any() and (first == 255).all(-1).mean() > 0.5
 
 
-@pytest.mark.parametrize("bad", [["--num", "0"]])
-def test_viz_rejects_bad_arguments(tmp_path, bad):
+def test_viz_rejects_bad_arguments(tmp_path):
     with pytest.raises(SystemExit):
-        main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(tmp_path), *bad])
+        main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(tmp_path), "--num", "0"])
+    with pytest.raises(ValueError, match=r"--indices \[20\] outside the test split's 8 scenes"):
+        main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(tmp_path), "--indices", "1", "20",
+              "--", "--data.num_test", "8"])
