@@ -98,43 +98,72 @@ class HighwayDataset(Dataset):
     def __len__(self) -> int:
         return len(self.indices)
 
-    def _local(self, rows: np.ndarray, lat0: float, lon0: float) -> tuple[torch.Tensor, torch.Tensor]:
+    def _local(self, rows: np.ndarray, lat0: np.ndarray, lon0: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Target-frame positions of ``rows`` (``... × T``, −1 = missing) relative to per-row origins
+        ``lat0, lon0`` (broadcast over T): ``(... × T × 2 float64, ... × T bool)``."""
         ok = rows >= 0
         r = np.where(ok, rows, 0)
-        xy = np.stack([self.lon[r] - lon0, -(self.lat[r] - lat0)], -1) * ok[..., None]
+        xy = np.stack([self.lon[r] - lon0[..., None], -(self.lat[r] - lat0[..., None])], -1) * ok[..., None]
         return torch.from_numpy(xy), torch.from_numpy(ok)
 
     def __getitem__(self, i: int) -> TrajectorySample:
-        s, k = self.s, int(self.indices[i])
-        row = int(s.target[k])
-        lat0, lon0 = float(self.lat[row]), float(self.lon[row])
-        a, b = int(s.neighbour_offsets[k]), int(s.neighbour_offsets[k + 1])
-        rows = np.concatenate([np.asarray(s.history[k])[None], np.asarray(s.neighbour_history[a:b])])
-        xy, mask = self._local(rows, lat0, lon0)
+        return self.__getitems__([i])[0]
+
+    def __getitems__(self, items: Sequence[int]) -> list[TrajectorySample]:
+        """A batch of samples, gathered and featurised in one vectorised pass (the DataLoader calls
+        this with the batch's indices)."""
+        s = self.s
+        ks = self.indices[np.asarray(items, dtype=np.int64)]
+        rows = np.asarray(s.target)[ks].astype(np.int64)
+        lat0, lon0 = self.lat[rows], self.lon[rows]
+        start, stop = np.asarray(s.neighbour_offsets)[ks], np.asarray(s.neighbour_offsets)[ks + 1]
+        counts = stop - start
+        owner = np.repeat(np.arange(len(ks)), counts)
+        nbr = np.repeat(start, counts) + np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+        nbr_rows = np.asarray(s.neighbour_history)[nbr].astype(np.int64).reshape(len(nbr), np.shape(s.history)[1])
+        all_rows = np.concatenate([np.asarray(s.history)[ks].astype(np.int64), nbr_rows])
+        xy, mask = self._local(all_rows, np.r_[lat0, lat0[owner]], np.r_[lon0, lon0[owner]])
         feats = agent_features_from_positions(xy, mask, DT).float()
-        fut, fut_mask = self._local(np.asarray(s.future[k]), lat0, lon0)
-        cells = torch.from_numpy(np.asarray(s.neighbour_cell[a:b], dtype=np.int64))
-        last_rows = np.asarray(s.neighbour_history[a:b])[:, -1]
-        nbr_type = torch.from_numpy(np.asarray(s.agent_type, dtype=np.int64)[np.where(last_rows >= 0, last_rows, row)])
-        rec = int(s.recording[row])
-        sid = f"{s.recording_names[rec]}:{int(s.line[row])}:vehicle={int(s.vehicle_id[row])}:frame={int(s.frame[row])}"
-        sample = TrajectorySample(
-            target_history=feats[0], target_history_mask=mask[0], neighbour_history=feats[1:],
-            neighbour_history_mask=mask[1:], neighbour_type=nbr_type,
-            origin=torch.tensor([lat0, lon0], dtype=torch.float32), heading=torch.tensor(ROAD_HEADING),
-            sample_id=sid, future=fut.float(), future_mask=fut_mask, agent_type=int(s.agent_type[row]),
-            lateral_maneuver=int(s.lateral[k]), longitudinal_maneuver=int(s.longitudinal[k]),
-            domain=rec, neighbour_grid=cells)
+        fut, fut_mask = self._local(np.asarray(s.future)[ks].astype(np.int64), lat0, lon0)
+        fut = fut.float()
+        cells = torch.from_numpy(np.asarray(s.neighbour_cell)[nbr].astype(np.int64))
+        last = np.where(nbr_rows[:, -1] >= 0, nbr_rows[:, -1], rows[owner])
+        nbr_type = torch.from_numpy(np.asarray(s.agent_type)[last].astype(np.int64))
+        b = len(ks)
+        split = [int(c) for c in counts]
+        nb_feats, nb_mask = feats[b:].split(split), mask[b:].split(split)
+        nb_cells, nb_types = cells.split(split), nbr_type.split(split)
+        rec = np.asarray(s.recording)[rows].astype(np.int64)
+        origin = torch.from_numpy(np.stack([lat0, lon0], -1)).float()
+        lines = np.asarray(s.line)[rows]
+        vids, frames = np.asarray(s.vehicle_id)[rows], np.asarray(s.frame)[rows]
+        lat_lab, lon_lab = np.asarray(s.lateral)[ks], np.asarray(s.longitudinal)[ks]
+        agent_type = np.asarray(s.agent_type)[rows]
+        maps = None
         if self.lines is not None:
             back, ahead, lateral = self.map_window
             pts, pmask = sample_polylines(self.lines[rec], self.line_mask[rec], lat0, lon0, back, ahead, lateral,
                                           self.max_points)
-            sample.map_polylines, sample.map_polylines_mask = torch.from_numpy(pts), torch.from_numpy(pmask)
-        if self.with_bev:
-            bev = torch.zeros(GRID_LANES * GRID_ROWS)
-            bev[cells] = 1.0
-            sample.bev = bev.reshape(GRID_LANES, GRID_ROWS).T.unsqueeze(0).contiguous()
-        return sample
+            maps = (torch.from_numpy(pts), torch.from_numpy(pmask))
+        heading = torch.tensor(ROAD_HEADING)
+        out = []
+        for j in range(b):  # one sample object each: the contract's unit; all arithmetic is above
+            sample = TrajectorySample(
+                target_history=feats[j], target_history_mask=mask[j], neighbour_history=nb_feats[j],
+                neighbour_history_mask=nb_mask[j], neighbour_type=nb_types[j], origin=origin[j], heading=heading,
+                sample_id=f"{s.recording_names[rec[j]]}:{int(lines[j])}:vehicle={int(vids[j])}:frame={int(frames[j])}",
+                future=fut[j], future_mask=fut_mask[j], agent_type=int(agent_type[j]),
+                lateral_maneuver=int(lat_lab[j]), longitudinal_maneuver=int(lon_lab[j]), domain=int(rec[j]),
+                neighbour_grid=nb_cells[j])
+            if maps is not None:
+                keep = maps[1][j].any(-1)
+                sample.map_polylines, sample.map_polylines_mask = maps[0][j][keep], maps[1][j][keep]
+            if self.with_bev:
+                bev = torch.zeros(GRID_LANES * GRID_ROWS)
+                bev[nb_cells[j]] = 1.0
+                sample.bev = bev.reshape(GRID_LANES, GRID_ROWS).T.unsqueeze(0).contiguous()
+            out.append(sample)
+        return out
 
 
 def build_samples_from_inputs(dataset: str, inputs: Sequence[str | Path], cfg: HighwaySampleConfig,

@@ -41,29 +41,29 @@ def lane_polylines(samples: HighwaySamples, spacing: float = 5.0) -> tuple[np.nd
     return out, mask
 
 
-def sample_polylines(lines: np.ndarray, mask: np.ndarray, lat0: float, lon0: float, back: float = -30.0,
-                     ahead: float = 90.0, lateral: float = 20.0, max_points: int = 25
+def sample_polylines(lines: np.ndarray, mask: np.ndarray, lat0: np.ndarray, lon0: np.ndarray,
+                     back: float = -30.0, ahead: float = 90.0, lateral: float = 20.0, max_points: int = 25
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """One recording's polylines ``L × P × 2`` (lat, lon) cut to a target at (lat0, lon0).
+    """Polylines ``B × L × P × 2`` (lat, lon; each sample's recording's) cut to targets at
+    (``lat0``, ``lon0``) ``B``, all samples at once.
 
-    Returns ``(N_m × max_points × 4 float32, N_m × max_points bool)``; N_m = polylines with a point in
-    the window (may be 0).
+    Returns ``(B × L × max_points × 4 float32, B × L × max_points bool)``: per polyline the first
+    ``max_points`` points inside the window, in order along it; a polyline without a point in the
+    window has an all-False mask (callers drop it).
     """
-    x = lines[..., 1] - lon0
-    y = -(lines[..., 0] - lat0)
-    d = np.stack([np.diff(x, axis=1, append=x[:, -1:]), np.diff(y, axis=1, append=y[:, -1:])], -1)
-    last_ok = np.roll(mask, -1, axis=1)
-    last_ok[:, -1] = False
-    d = np.where((mask & last_ok)[..., None], d, np.roll(d, 1, axis=1))  # last point: previous segment
+    x = lines[..., 1] - lon0[:, None, None]
+    y = -(lines[..., 0] - lat0[:, None, None])
+    d = np.stack([np.diff(x, axis=-1, append=x[..., -1:]), np.diff(y, axis=-1, append=y[..., -1:])], -1)
+    next_ok = np.roll(mask, -1, axis=-1)
+    next_ok[..., -1] = False
+    d = np.where((mask & next_ok)[..., None], d, np.roll(d, 1, axis=-2))  # last point: previous segment
     d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
     inside = mask & (x >= back) & (x <= ahead) & (np.abs(y) <= lateral)
-    keep = inside.any(1)
-    order = np.argsort(~inside[keep], axis=1, kind="stable")[:, :max_points]
-    feats = np.concatenate([np.stack([x, y], -1), d], -1)[keep]
-    feats = np.take_along_axis(feats, order[..., None], axis=1)
-    valid = np.take_along_axis(inside[keep], order, axis=1)
-    pad = max_points - feats.shape[1]
+    order = np.argsort(~inside, axis=-1, kind="stable")[..., :max_points]
+    feats = np.take_along_axis(np.concatenate([np.stack([x, y], -1), d], -1), order[..., None], axis=-2)
+    valid = np.take_along_axis(inside, order, axis=-1)
+    pad = max_points - feats.shape[-2]
     if pad > 0:
-        feats = np.pad(feats, ((0, 0), (0, pad), (0, 0)))
-        valid = np.pad(valid, ((0, 0), (0, pad)))
+        feats = np.pad(feats, ((0, 0), (0, 0), (0, pad), (0, 0)))
+        valid = np.pad(valid, ((0, 0), (0, 0), (0, pad)))
     return (feats * valid[..., None]).astype(np.float32), valid
