@@ -168,7 +168,7 @@ class NuScenesDataModule(TrajectoryDataModule):
     Args:
         dataroot: the nuScenes folder (holds ``<version>/`` and ``maps/``).
         version: table version (``v1.0-trainval``; ``v1.0-mini`` has only the ``mini_*`` splits).
-        cache_dir: where the preprocessing caches live (``<cache_dir>/<version>/<split>-<key>.npz``).
+        cache_dir: where the preprocessing caches live (``<cache_dir>/<version>/<split>-<key>/``).
         build_cache: extract a missing cache in-process (else: error naming the preprocess command).
         preprocess_workers: worker processes when the datamodule builds a cache.
         train_split, val_split, test_split, predict_split: challenge splits of each stage.
@@ -259,7 +259,7 @@ class NuScenesDataModule(TrajectoryDataModule):
 
     def _reader(self, split: Split) -> CacheReader:
         path = self.cache_file(split)
-        if not path.is_file():
+        if not (path / "meta.json").is_file():
             name = self.splits[split]
             if not self.build_missing:
                 raise FileNotFoundError(
@@ -271,7 +271,7 @@ class NuScenesDataModule(TrajectoryDataModule):
             if not tokens:
                 raise NuScenesDataError(f"nuScenes: split {name!r} has no token in {self.dataroot} "
                                         "(maps/prediction/prediction_scenes.json)")
-            if self._extractor is None and self.preprocess_workers <= 1:
+            if self._extractor is None:
                 self._extractor = NuScenesExtractor(self.dataroot, self.version, self.options)
             stats = build_cache(self.dataroot, self.version, name, tokens, self.options, path,
                                 workers=self.preprocess_workers, progress=False, extractor=self._extractor)

@@ -1,16 +1,17 @@
-"""The nuScenes preprocessing cache: every record of one split in one ``.npz`` file, built in parallel.
+"""The nuScenes preprocessing cache: every record of one split in one folder of ``.npy`` files.
 
-Layout of ``<cache_dir>/<version>/<split>-<options key>.npz`` (:func:`cache_path`): for each record
-field of :mod:`causaltraj.data.nuscenes_extract`, the records' arrays concatenated along their first
-axis, plus ``<field>__offsets`` (R + 1 int64) for the fields whose first axis varies per record
-(agents, map segments, lane edges); fields of fixed shape are stacked (R × ...). A ``meta`` entry
-holds the JSON of the extraction options, version and split. Loading is one ``np.load`` and slicing;
-training never opens the nuScenes tables again.
+Layout of ``<cache_dir>/<version>/<split>-<options key>/`` (:func:`cache_path`): for each record
+field of :mod:`causaltraj.data.nuscenes_extract`, ``<field>.npy`` holds the records' arrays
+concatenated along their first axis, plus ``<field>__offsets.npy`` (R + 1 int64) for the fields whose
+first axis varies per record (agents, map segments, lane edges); fields of fixed shape are stacked
+(R × ...). ``meta.json`` holds the extraction options, version and split. :class:`CacheReader` opens
+the arrays memory-mapped, so a split larger than RAM still loads instantly and DataLoader workers
+share the pages; training never opens the nuScenes tables again.
 
-:func:`build_cache` extracts with a ``multiprocessing`` pool (each worker opens the database once),
-shows a tqdm progress bar, prints an estimate of the cache size from the first records before the
-rest starts, writes to a temporary file in the target folder and renames it (atomic), and reports
-samples/s.
+:func:`build_cache` extracts with a ``multiprocessing`` pool (on Linux the workers are forked from a
+process that has opened the database once; elsewhere each worker opens it), shows a tqdm progress
+bar, prints an estimate of the cache size from the first records before the rest starts, writes into
+a temporary folder beside the target and renames it into place (atomic), and reports samples/s.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -34,7 +36,7 @@ RAGGED: tuple[str, ...] = ("agents_xy", "agents_yaw", "agents_mask", "agents_typ
 
 
 def cache_path(cache_dir: str | Path, version: str, split: str, options: ExtractionOptions) -> Path:
-    return Path(cache_dir) / version / f"{split}-{options.key()}.npz"
+    return Path(cache_dir) / version / f"{split}-{options.key()}"
 
 
 def pack(records: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -58,16 +60,21 @@ def record_nbytes(record: dict[str, np.ndarray]) -> int:
 
 
 class CacheReader:
-    """Random access to the records of one cache file (``len``, ``reader[i]`` → record dict)."""
+    """Random access to the records of one cache folder (``len``, ``reader[i]`` → record dict)."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"nuScenes cache {self.path} does not exist")
-        with np.load(self.path, allow_pickle=False) as z:
-            self.arrays = {k: z[k] for k in z.files}
-        self.meta = json.loads(str(self.arrays.pop("meta")))
+        meta = self.path / "meta.json"
+        if not meta.is_file():
+            raise FileNotFoundError(f"nuScenes cache {self.path} does not exist (no {meta.name} in it)")
+        self.meta = json.loads(meta.read_text())
+        self.arrays = {p.stem: np.load(p, mmap_mode="r", allow_pickle=False) for p in sorted(self.path.glob("*.npy"))}
+        missing = [f for f in self.meta.get("fields", []) if f not in self.arrays]
+        if missing:
+            raise FileNotFoundError(f"nuScenes cache {self.path} lacks {missing}: rebuild it (--overwrite)")
         self.tokens = [str(t) for t in self.arrays["token"]]
+        self._offsets = {k[:-len("__offsets")]: np.asarray(v) for k, v in self.arrays.items()
+                         if k.endswith("__offsets")}
         self._fields = [k for k in self.arrays if not k.endswith("__offsets")]
 
     def __len__(self) -> int:
@@ -76,8 +83,9 @@ class CacheReader:
     def __getitem__(self, i: int) -> dict[str, np.ndarray]:
         rec = {}
         for key in self._fields:
-            offsets = self.arrays.get(f"{key}__offsets")
-            rec[key] = self.arrays[key][i] if offsets is None else self.arrays[key][offsets[i]:offsets[i + 1]]
+            offsets = self._offsets.get(key)
+            part = self.arrays[key][i] if offsets is None else self.arrays[key][offsets[i]:offsets[i + 1]]
+            rec[key] = np.array(part)  # a private, writable copy of the memory-mapped slice
         return rec
 
     def lane_graph(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -92,7 +100,8 @@ _WORKER: NuScenesExtractor | None = None
 
 def _init_worker(dataroot: str, version: str, options: ExtractionOptions) -> None:
     global _WORKER
-    _WORKER = NuScenesExtractor(dataroot, version, options)
+    if _WORKER is None:  # forked workers inherit the parent's extractor
+        _WORKER = NuScenesExtractor(dataroot, version, options)
 
 
 def _extract(tok: str) -> dict[str, np.ndarray]:
@@ -103,8 +112,10 @@ def _extract(tok: str) -> dict[str, np.ndarray]:
 def build_cache(dataroot: str, version: str, split: str, tokens: Sequence[str], options: ExtractionOptions,
                 output: str | Path, workers: int = 1, progress: bool = True,
                 extractor: NuScenesExtractor | None = None, estimate_from: int = 16) -> dict[str, float]:
-    """Extract ``tokens`` and write the cache file ``output`` atomically; returns timing figures
-    (``samples``, ``seconds``, ``samples_per_s``, ``bytes``, ``estimated_bytes``)."""
+    """Extract ``tokens`` and write the cache folder ``output`` atomically (an existing one is
+    replaced); returns timing figures (``samples``, ``seconds``, ``samples_per_s``, ``bytes``,
+    ``estimated_bytes``). ``extractor``: an already opened database (shared with forked workers)."""
+    global _WORKER
     from tqdm import tqdm
 
     output = Path(output)
@@ -114,7 +125,9 @@ def build_cache(dataroot: str, version: str, split: str, tokens: Sequence[str], 
         raise ValueError(f"nuScenes {split}: no token to extract")
     start = time.perf_counter()
     if workers > 1:
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        fork = sys.platform.startswith("linux")
+        ctx = mp.get_context("fork" if fork else "spawn")
+        _WORKER = extractor if fork else None
         pool = ctx.Pool(workers, initializer=_init_worker, initargs=(dataroot, version, options))
         results = pool.imap(_extract, tokens, chunksize=max(1, min(64, len(tokens) // (8 * workers))))
     else:
@@ -137,18 +150,24 @@ def build_cache(dataroot: str, version: str, split: str, tokens: Sequence[str], 
         if pool is not None:
             pool.close()
             pool.join()
+        _WORKER = None
     arrays = pack(records)
-    arrays["meta"] = np.array(json.dumps({"version": version, "split": split, "dataroot": str(dataroot),
-                                          "options": options.__dict__}, default=list))
-    fd, tmp = tempfile.mkstemp(dir=output.parent, suffix=".npz.tmp")
+    meta = {"version": version, "split": split, "dataroot": str(dataroot), "samples": len(records),
+            "fields": sorted(arrays), "options": options.__dict__}
+    tmp = Path(tempfile.mkdtemp(dir=output.parent, prefix=f".{output.name}.", suffix=".tmp"))
     try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
+        for key, value in arrays.items():
+            np.save(tmp / f"{key}.npy", value, allow_pickle=False)
+        (tmp / "meta.json").write_text(json.dumps(meta, default=list, indent=1))
+        if output.exists():  # replace an old cache: move it aside first (a folder rename needs no target)
+            old = Path(tempfile.mkdtemp(dir=output.parent, prefix=f".{output.name}.", suffix=".old"))
+            os.replace(output, old / "cache")
+            shutil.rmtree(old)
         os.replace(tmp, output)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        shutil.rmtree(tmp, ignore_errors=True)
         raise
     seconds = time.perf_counter() - start
+    size = float(sum(p.stat().st_size for p in output.iterdir()))
     return {"samples": len(records), "seconds": seconds, "samples_per_s": len(records) / max(seconds, 1e-9),
-            "bytes": float(output.stat().st_size), "estimated_bytes": estimate}
+            "bytes": size, "estimated_bytes": estimate}

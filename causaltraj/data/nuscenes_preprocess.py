@@ -3,7 +3,7 @@
     causaltraj preprocess --dataset nuscenes --dataroot /data/sets/nuscenes --version v1.0-trainval \\
         --output runs/nuscenes/cache --splits train train_val val --workers 8 [--with-bev]
 
-Writes ``<output>/<version>/<split>-<key>.npz`` per split (:mod:`causaltraj.data.nuscenes_cache`); the
+Writes the folder ``<output>/<version>/<split>-<key>/`` per split (:mod:`causaltraj.data.nuscenes_cache`); the
 key hashes the extraction options, so the datamodule finds the file when its ``data.*`` options are
 the same (``--data.cache_dir`` = ``--output``). Prints the estimated cache size after the first
 records, a progress bar, and samples/s per split.
@@ -63,14 +63,14 @@ def main(argv: Sequence[str]) -> int:
     extractor = None
     for split in args.splits:
         out = cache_path(args.output, args.version, split, options)
-        if out.is_file() and not args.overwrite:
+        if (out / "meta.json").is_file() and not args.overwrite:
             print(f"nuScenes {split}: {out} exists (use --overwrite to rebuild)")
             continue
         tokens = split_tokens(args.dataroot, split)[:args.limit]
         if not tokens:
             raise SystemExit(f"nuScenes {split}: no token in {args.dataroot}/maps/prediction/prediction_scenes.json "
                              f"for the scenes of this split in {args.version}")
-        if args.workers <= 1 and extractor is None:
+        if extractor is None:  # opened once; forked workers share it
             extractor = NuScenesExtractor(args.dataroot, args.version, options)
         stats = build_cache(args.dataroot, args.version, split, tokens, options, out, workers=args.workers,
                             progress=not args.no_progress, extractor=extractor)

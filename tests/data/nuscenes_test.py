@@ -93,8 +93,8 @@ def test_history_future_and_kinematics_match_the_devkit(root, extractor):
 
 def _built(root: Path, extractor: NuScenesExtractor, split: str) -> Path:
     from causaltraj.data.nuscenes_cache import build_cache
-    out = root / "built" / f"{split}.npz"
-    if not out.is_file():
+    out = root / "built" / split
+    if not out.is_dir():
         build_cache(str(root), fx.VERSION, split, split_tokens(str(root), split), extractor.options, out,
                     progress=False, extractor=extractor)
     return out
@@ -211,8 +211,12 @@ def test_preprocess_command_writes_the_cache_training_reads(root, tmp_path, monk
                        str(out), "--workers", "2", "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert "samples/s" in text and "estimated" in text
-    files = sorted(p.name for p in (out / fx.VERSION).iterdir())
-    assert len(files) == 3 and all(f.endswith(".npz") for f in files)  # no temporary file left behind
+    folders = sorted(p.name for p in (out / fx.VERSION).iterdir())
+    assert len(folders) == 3 and not any(f.startswith(".") for f in folders)  # no temporary folder left
+    assert all((out / fx.VERSION / f / "meta.json").is_file() for f in folders)
+    assert preprocess(["--dataset", "nuscenes", "--dataroot", str(root), "--version", fx.VERSION, "--output",
+                       str(out), "--splits", "val", "--overwrite", "--no-progress"]) == 0
+    assert sorted(p.name for p in (out / fx.VERSION).iterdir()) == folders  # replaced in place, nothing left over
     # training reads only the cache: the devkit must not be opened again
     import causaltraj.data.nuscenes_extract as extract_mod
     monkeypatch.setattr(extract_mod.NuScenesExtractor, "__init__",
@@ -233,8 +237,8 @@ def test_preprocess_command_writes_the_cache_training_reads(root, tmp_path, monk
 
 def _reference_cache(root: Path) -> Path:
     from causaltraj.data.nuscenes_cache import build_cache
-    out = root / "built" / "reference_val.npz"
-    if not out.is_file():
+    out = root / "built" / "reference_val"
+    if not out.is_dir():
         opts = ExtractionOptions()
         build_cache(str(root), fx.VERSION, "val", split_tokens(str(root), "val"), opts, out, progress=False)
     return out
