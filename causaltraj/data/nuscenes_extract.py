@@ -68,6 +68,28 @@ class ExtractionOptions:
     polyline_points: int = 20
     bev: tuple[float, float, float, float, float] | None = None
 
+    def __post_init__(self) -> None:
+        # normalise types so that `2` (YAML) and `2.0` (command line) give the same cache key
+        put = lambda name, value: object.__setattr__(self, name, value)  # the dataclass is frozen
+        for name in ("history_seconds", "future_seconds", "neighbour_radius", "map_resolution"):
+            put(name, float(getattr(self, name)))
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ExtractionOptions: {name} must be positive, got {getattr(self, name)}")
+        put("polyline_points", int(self.polyline_points))
+        if self.polyline_points < 2:
+            raise ValueError(f"ExtractionOptions: polyline_points must be >= 2, got {self.polyline_points}")
+        extent = tuple(float(v) for v in self.map_extent)
+        if len(extent) != 4 or not (extent[0] < extent[1] and extent[2] < extent[3]):
+            raise ValueError(f"ExtractionOptions: map_extent must be (x_min, x_max, y_min, y_max) with min < max, "
+                             f"got {self.map_extent}")
+        put("map_extent", extent)
+        if self.bev is not None:
+            bev = tuple(float(v) for v in self.bev)
+            if len(bev) != 5 or min(bev) <= 0:
+                raise ValueError(f"ExtractionOptions: bev must be (resolution, ahead, behind, left, right), all "
+                                 f"positive, got {self.bev}")
+            put("bev", bev)
+
     def key(self) -> str:
         import hashlib
         return hashlib.sha1(json.dumps(self.__dict__, sort_keys=True, default=list).encode()).hexdigest()[:10]

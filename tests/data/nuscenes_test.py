@@ -44,6 +44,15 @@ def _dm(root: Path, tmp: Path, **kw) -> NuScenesDataModule:
     return NuScenesDataModule(str(root), fx.VERSION, cache_dir=str(tmp / "cache"), batch_size=8, **kw)
 
 
+def test_cache_key_ignores_number_types_and_options_are_checked():
+    assert ExtractionOptions(history_seconds=2, map_extent=(-20, 80, -50, 50)).key() == ExtractionOptions().key()
+    assert ExtractionOptions(neighbour_radius=30).key() != ExtractionOptions().key()
+    with pytest.raises(ValueError, match="map_extent"):
+        ExtractionOptions(map_extent=(80, -20, -50, 50))
+    with pytest.raises(ValueError, match="polyline_points"):
+        ExtractionOptions(polyline_points=1)
+
+
 def test_fixture_is_read_by_the_real_devkit(root, extractor):
     from nuscenes.map_expansion.map_api import NuScenesMap
     assert len(extractor.nusc.scene) == len(fx.SCENES) == 6
