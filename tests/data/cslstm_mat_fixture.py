@@ -3,14 +3,14 @@ MATLAB v5 (scipy.io.savemat) or v7.3 (HDF5 with MATLAB's 512-byte header, column
 ``#refs#`` group for the cell array), generated (never copied) from the vehicles of
 :mod:`ngsim_fixture` (dataset id 1, feet, 10 Hz).
 
-* ``traj``: one row per (vehicle, frame) for frames 40, 50, …, 140 of vehicles 1–9 (vehicle 10's
-  first track), columns ds, veh, frame, x, y, lane, lateral (1 keep, 2 left, 3 right),
+* ``traj``: one row per (vehicle, frame) for frames 40, 50, …, 140 of vehicles 1–9 (vehicle 10 is
+  only in ``tracks``), columns ds, veh, frame, x, y, lane, lateral (1 keep, 2 left, 3 right),
   longitudinal (1 normal, 2 brake), 39 grid cells (neighbour vehicle id or 0). Labels and grid are
   computed here by direct loops (an independent re-statement of the CS-LSTM rules, not the
   library's vectorised builder): vehicle 2 is *right* at frames 31…110, vehicle 3 *left* at
   51…130, brake by :func:`ngsim_fixture.expected_brake`.
 * ``tracks``: a 1 × 10 cell array; cell {1, v} = 3 × T (frame; x; y) of vehicle v.
-* split as CS-LSTM by vehicle id (max 10): train ≤ 7, val 8, test 9–10.
+* split as CS-LSTM by vehicle id (max 10): train ≤ 7, val 8, test 9.
 """
 
 from __future__ import annotations
