@@ -124,33 +124,40 @@ def build_cache(dataroot: str, version: str, split: str, tokens: Sequence[str], 
     if not tokens:
         raise ValueError(f"nuScenes {split}: no token to extract")
     start = time.perf_counter()
-    if workers > 1:
-        fork = sys.platform.startswith("linux")
-        ctx = mp.get_context("fork" if fork else "spawn")
-        _WORKER = extractor if fork else None
-        pool = ctx.Pool(workers, initializer=_init_worker, initargs=(dataroot, version, options))
-        results = pool.imap(_extract, tokens, chunksize=max(1, min(64, len(tokens) // (8 * workers))))
-    else:
-        ex = extractor or NuScenesExtractor(dataroot, version, options)
-        pool, results = None, map(ex.extract, tokens)
+    fork = sys.platform.startswith("linux")
+    if extractor is None and (workers <= 1 or fork):
+        extractor = NuScenesExtractor(dataroot, version, options)
+    bar = tqdm(total=len(tokens), desc=f"nuScenes {split}", unit="sample", disable=not progress, file=sys.stderr)
     records: list[dict[str, np.ndarray]] = []
     estimate = 0.0
-    try:
-        bar = tqdm(total=len(tokens), desc=f"nuScenes {split}", unit="sample", disable=not progress,
-                   file=sys.stderr)
-        for rec in results:
-            records.append(rec)
-            bar.update(1)
-            if len(records) == min(estimate_from, len(tokens)):
-                estimate = float(np.mean([record_nbytes(r) for r in records]) * len(tokens))
-                bar.write(f"nuScenes {split}: {len(tokens)} samples, estimated cache size "
-                          f"{estimate / 2**20:.1f} MiB (from the first {len(records)}) -> {output}")
-        bar.close()
-    finally:
-        if pool is not None:
+
+    def add(rec: dict[str, np.ndarray]) -> None:
+        nonlocal estimate
+        records.append(rec)
+        bar.update(1)
+        if len(records) == min(estimate_from, len(tokens)):
+            estimate = float(np.mean([record_nbytes(r) for r in records]) * len(tokens))
+            bar.write(f"nuScenes {split}: {len(tokens)} samples, estimated cache size {estimate / 2**20:.2f} MiB "
+                      f"(from the first {len(records)}) -> {output}")
+
+    # the first records come from this process, so the size estimate is printed before the pool starts
+    head = tokens if workers <= 1 or extractor is None else tokens[:estimate_from]
+    if extractor is not None:
+        for tok in head:
+            add(extractor.extract(tok))
+    rest = tokens[len(records):]
+    if rest:
+        ctx = mp.get_context("fork" if fork else "spawn")
+        _WORKER = extractor if fork else None  # forked workers inherit the opened database
+        pool = ctx.Pool(workers, initializer=_init_worker, initargs=(dataroot, version, options))
+        try:
+            for rec in pool.imap(_extract, rest, chunksize=max(1, min(64, len(rest) // (8 * workers)))):
+                add(rec)
+        finally:
             pool.close()
             pool.join()
-        _WORKER = None
+            _WORKER = None
+    bar.close()
     arrays = pack(records)
     meta = {"version": version, "split": split, "dataroot": str(dataroot), "samples": len(records),
             "fields": sorted(arrays), "options": options.__dict__}
