@@ -2,7 +2,7 @@
 
 :func:`write_nuscenes_fixture` writes under ``root``:
 
-* ``<version>/`` the 13 JSON tables ``NuScenes`` loads (scene, sample, sample_annotation, instance,
+* ``<version>/`` (``v1.0-trainval``) the 13 ``v1.0-mini``-style JSON tables ``NuScenes`` loads (scene, sample, sample_annotation, instance,
   category, log, map, ego_pose, sample_data, calibrated_sensor, sensor, attribute, visibility);
 * ``maps/expansion/<location>.json`` for all four nuScenes locations (the devkit's rasterizer and
   metrics load every map), map version 1.3;
@@ -34,7 +34,9 @@ from nuscenes.map_expansion.arcline_path_utils import pose_at_length
 from nuscenes.utils.splits import create_splits_scenes
 from PIL import Image
 
-VERSION = "v1.0-mini"
+#: the folder name of the tables: the scenes come from the official train/val lists, so the fixture is a
+#: (tiny) trainval database and `--data.dataroot <fixture>` alone points a config at it
+VERSION = "v1.0-trainval"
 LOCATIONS = ("singapore-onenorth", "singapore-hollandvillage", "singapore-queenstown", "boston-seaport")
 BASES = {"singapore-onenorth": (300.0, 800.0), "singapore-hollandvillage": (400.0, 400.0),
          "singapore-queenstown": (500.0, 500.0), "boston-seaport": (600.0, 1200.0)}
@@ -281,4 +283,4 @@ def write_nuscenes_fixture(root: str | Path, version: str = VERSION, late: bool 
 def cli_overrides(directory: Path) -> list[str]:
     """FIXTURE_DATA hook of tests/test_cli.py: write the fixture, point the config at it."""
     root = write_nuscenes_fixture(Path(directory))
-    return ["--data.dataroot", str(root), "--data.version", VERSION, "--data.cache_dir", str(root / "cache")]
+    return ["--data.dataroot", str(root), "--data.cache_dir", str(root / "cache")]
