@@ -19,7 +19,8 @@ Vehicles (frames 1–150 unless said; 6 ft per frame = 60 ft/s):
 * 5: lane 1, 30 ft ahead of vehicle 1 → in vehicle 1's grid cell 0·13 + round(30/15 + 6) = 8;
 * 6: lane 2, 45 ft behind vehicle 1 → cell 1·13 + round(−45/15 + 6) = 16;
 * 7–10: lane 5, far ahead (no interaction), so that the 70/10/20 split by id has val (8) and test
-  (9, 10) vehicles;
+  (9, 10) vehicles; 9 speeds up (y = 3800 + 6f + 0.01f²), 10 weaves ±2 ft inside its lane, so that
+  constant velocity is not exact on the test split;
 * 10 again at frames 900–1000 in lane 3 with Total_Frames 101: NGSIM reuses ids, a second track.
 """
 
@@ -59,8 +60,10 @@ def tracks() -> list[dict[str, np.ndarray]]:
     add(4, f, lane_x(5), np.where(f <= 80, 6.0 * (f - 1), 474 + 3.0 * (f - 80)), 5)
     add(5, f, lane_x(1), 30 + 6.0 * (f - 1), 1)
     add(6, f, lane_x(2), 6.0 * (f - 1) - 45, 2)
-    for vid in range(7, 11):
+    for vid in range(7, 9):
         add(vid, f, lane_x(5), 2000 + 200.0 * vid + 6.0 * f, 5)
+    add(9, f, lane_x(5), 3800 + 6.0 * f + 0.01 * f**2, 5)  # speeds up: constant velocity errs
+    add(10, f, lane_x(5) + 2.0 * np.sin(f / 10.0), 4000 + 6.0 * f, 5)  # weaves inside its lane
     f_reuse = np.arange(900, 1001)
     add(10, f_reuse, lane_x(3), 3000 + 6.0 * f_reuse, 3)
     return out
