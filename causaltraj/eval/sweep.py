@@ -83,8 +83,9 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
         cli = _build(config, extra + ["--trainer.enable_progress_bar", "false"])
         ckpt = next((c for c in cli.trainer.checkpoint_callbacks if isinstance(c, ModelCheckpoint)), None)
         if not any(p.requires_grad for p in cli.model.model.parameters()):
-            # nothing to train (constant velocity): test directly
-            metrics = cli.trainer.test(cli.model, datamodule=cli.datamodule)[0]
+            # nothing to train (constant velocity): test directly, with the test-only overrides
+            tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
+            metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule)[0]
             record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": False, "fit_seconds": 0.0,
                       "epochs": 0, "best_epoch": None, "best_checkpoint": None,
                       "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}

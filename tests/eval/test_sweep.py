@@ -53,3 +53,12 @@ def test_summary_averages_over_the_axis_per_seed():
     text = summarise(recs, "scene", ["ade"])
     # per-seed averages 2.0 and 4.0 → 3.000 ± 1.414
     assert "| m | 0,1 | 3.000 ± 1.414 |" in text
+
+
+def test_test_overrides_apply_to_untrained_models_too(tmp_path):
+    def cv_result(out: Path, *extra: str) -> float:
+        assert main(["--configs", str(CONFIGS / "cv.yaml"), *extra, "--out", str(out), "--", *TINY]) == 0
+        return json.loads((out / "cv" / "all" / "seed0" / "result.json").read_text())["metrics"]["minADE_1"]
+
+    # the first 8 test scenes instead of 16: a different mean, so the override reached the test run
+    assert cv_result(tmp_path / "a") != cv_result(tmp_path / "b", "--test-overrides=--data.num_test=8")
