@@ -260,3 +260,31 @@ def test_counterfactual_zeroes_the_target_and_keeps_nodes_and_traversals(pgp_mod
     assert counterfactual[..., :d_t].abs().max() == 0  # the target part of the counterfactual context is zero
     # Y = Ỹ − Ỹ_c keeps the target encoding in the target part of the context
     assert torch.allclose((factual - counterfactual)[..., :d_t], tokens.target[:, None].expand(-1, m, -1))
+
+
+def test_synthetic_futures_lie_on_the_lane_graph_and_move_along_its_edges(pgp_model, synthetic_batch):
+    graph = pgp_model.lane_graph(synthetic_batch)
+    seq = pgp_model.ground_truth_sequence(synthetic_batch, graph)
+    assert (seq >= 0).float().mean() > 0.95
+    a, c = seq[:, :-1], seq[:, 1:]
+    changes = (a >= 0) & (c >= 0) & (a != c)
+    et = graph.edge_type[torch.arange(seq.shape[0])[:, None], a.clamp(min=0), c.clamp(min=0)]
+    assert changes.sum() > seq.shape[0]  # futures cross node boundaries ...
+    assert (et[changes] != NO_EDGE).float().mean() > 0.9  # ... mostly along successor / proximal edges
+
+
+def test_behaviour_cloning_steps_make_the_ground_truth_edges_likely(pgp_model, synthetic_batch):
+    from causaltraj.baselines.pgp import behaviour_cloning_loss
+
+    graph = pgp_model.lane_graph(synthetic_batch)
+    gt = ground_truth_edges(pgp_model.ground_truth_sequence(synthetic_batch, graph), graph)
+    opt = torch.optim.Adam(pgp_model.parameters(), lr=5e-3)
+    losses = []
+    for _ in range(40):
+        log_pi = pgp_model.policy_and_graph(synthetic_batch)[3]
+        loss = behaviour_cloning_loss(log_pi, gt)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < 0.5 * losses[0]
