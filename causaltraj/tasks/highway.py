@@ -14,6 +14,10 @@ One trajectory per sample is scored; which one is the ``maneuver_selection`` fla
 
 The flag is logged with the results as ``{stage}/maneuver_ground_truth`` (0 = predicted argmax,
 1 = ground truth) and printed at the end of every test, so no results table can lose it.
+``causaltraj test --ckpt_path CKPT`` restores the hyperparameters stored in the checkpoint, the flag
+included; to score a checkpoint under the other flag, load its weights only:
+``causaltraj test --config C --model.init_args.init_weights CKPT --model.init_args.maneuver_selection
+ground_truth``.
 
 L0: the mean squared error of the supervised mode (``TrajectoryLoss(l0="mse")``): the square of the
 RMSE over the batch, with the same minimiser; CS-LSTM configs supervise the labelled maneuver's mode
@@ -68,7 +72,9 @@ class HighwayTask(TrajectoryTask):
         future_steps: T_f of the data (25 at 5 Hz).
         horizons: 1-based steps reported (5, 10, 15, 20, 25 → 1–5 s).
         dt: seconds per step (0.2), names the metrics ``RMSE_{step·dt}s``.
-        optimizer, lr_scheduler, init_weights: as :class:`TrajectoryTask`.
+        optimizer, lr_scheduler: as :class:`TrajectoryTask`.
+        init_weights: as :class:`TrajectoryTask` for ``fit``; also loaded for ``test`` when no
+            ``ckpt_path`` is given (module docstring).
     """
 
     def __init__(self, model: nn.Module, loss: TrajectoryLoss | None = None,
@@ -98,6 +104,13 @@ class HighwayTask(TrajectoryTask):
         stage = metrics.prefix.rstrip("/")
         self.log(f"{stage}/maneuver_ground_truth", float(self.maneuver_selection == "ground_truth"))
         super()._log_epoch(metrics)
+
+    def on_test_start(self) -> None:
+        # `test --ckpt_path` restores the checkpoint's hyperparameters, maneuver_selection included;
+        # `test --model.init_args.init_weights CKPT` loads only the weights, so the flag given on the
+        # command line is the one evaluated
+        if self.init_weights is not None and self.trainer.ckpt_path is None:
+            self._load_weights(self.init_weights)
 
     def on_test_epoch_end(self) -> None:
         super().on_test_epoch_end()
