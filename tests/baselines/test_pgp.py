@@ -288,3 +288,32 @@ def test_behaviour_cloning_steps_make_the_ground_truth_edges_likely(pgp_model, s
         opt.step()
         losses.append(float(loss.detach()))
     assert losses[-1] < 0.5 * losses[0]
+
+
+def test_lane_graph_on_nuscenes_lanes_from_the_devkit_fixture(tmp_path):
+    """configs/nuscenes/pgp.yaml on the generated nuScenes database (read by the real devkit): the lane
+    E1 forks into a straight and a left-turn connector, and the vehicles' futures follow the edges."""
+    pytest.importorskip("nuscenes")
+    import importlib.util
+    from pathlib import Path
+
+    from causaltraj.eval.compare import _build
+
+    file = Path(__file__).parents[1] / "data" / "nuscenes_fixture.py"
+    spec = importlib.util.spec_from_file_location("nuscenes_fixture", file)
+    fixture = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fixture)
+    config = Path(__file__).parents[2] / "configs" / "nuscenes" / "pgp.yaml"
+    cli = _build(str(config), 0, fixture.cli_overrides(tmp_path))
+    cli.datamodule.setup("fit")
+    batch = next(iter(cli.datamodule.train_dataloader()))
+    model = cli.model.model
+    graph = model.lane_graph(batch)
+    assert (graph.successor.sum((1, 2)) > 0).all()
+    assert (graph.successor.sum(-1) >= 2).any(-1).float().mean() > 0.5  # the fork is in most scenes' maps
+    seq = model.ground_truth_sequence(batch, graph)
+    a, c = seq[:, :-1], seq[:, 1:]
+    changes = (a >= 0) & (c >= 0) & (a != c)
+    et = graph.edge_type[torch.arange(seq.shape[0])[:, None], a.clamp(min=0), c.clamp(min=0)]
+    assert (seq >= 0).float().mean() > 0.95 and changes.sum() > seq.shape[0]
+    assert (et[changes] != NO_EDGE).float().mean() > 0.95
