@@ -318,8 +318,53 @@ def _pad_stack(tensors: Sequence[Tensor], dims: int, fill: float | bool = 0) -> 
     return out
 
 
-def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = False) -> SceneBatch:
-    """Validate and pad a list of samples into a :class:`SceneBatch`.
+#: Collate caps (memory limits): a scene with more neighbours or map polylines keeps the nearest
+#: ones (neighbours: distance of their last valid position to the target; polylines: of their
+#: nearest valid point); a polyline with more points is subsampled uniformly, keeping both ends.
+#: An extreme scene (thousands of agents or lane points) is thus capped instead of exhausting memory.
+MAX_NEIGHBOURS = 256
+MAX_MAP_POLYLINES = 512
+MAX_POLYLINE_POINTS = 128
+
+
+def _nearest(xy: Tensor, valid: Tensor, k: int) -> Tensor:
+    """Indices (ascending) of the ``k`` elements whose nearest valid point ``xy`` (``N × T × 2``,
+    ``valid`` ``N × T``) is closest to the origin; elements without valid points come last."""
+    dist = torch.where(valid, xy.norm(dim=-1), torch.full_like(xy[..., 0], float("inf"))).amin(-1)
+    return dist.topk(k, largest=False).indices.sort().values
+
+
+def cap_sample(s: TrajectorySample, max_neighbours: int = MAX_NEIGHBOURS, max_polylines: int = MAX_MAP_POLYLINES,
+               max_points: int = MAX_POLYLINE_POINTS) -> TrajectorySample:
+    """``s`` within the collate caps (the same object when already within them)."""
+    changes: dict[str, Tensor] = {}
+    if s.neighbour_history.shape[0] > max_neighbours:
+        m = s.neighbour_history_mask.bool()
+        last = (m.long() * torch.arange(1, m.shape[1] + 1)).argmax(1)  # last valid step (0 if none)
+        pos = s.neighbour_history[torch.arange(m.shape[0]), last, :2]
+        keep = _nearest(pos[:, None], m.any(1, keepdim=True), max_neighbours)
+        changes.update(neighbour_history=s.neighbour_history[keep], neighbour_history_mask=s.neighbour_history_mask[keep],
+                       neighbour_type=s.neighbour_type[keep])
+        if s.neighbour_grid is not None:
+            changes["neighbour_grid"] = s.neighbour_grid[keep]
+    if s.map_polylines is not None and s.map_polylines_mask is not None:
+        mp, mm = s.map_polylines, s.map_polylines_mask
+        if mp.shape[0] > max_polylines:
+            keep = _nearest(mp[..., :2], mm.bool(), max_polylines)
+            mp, mm = mp[keep], mm[keep]
+        if mp.shape[1] > max_points:
+            idx = torch.linspace(0, mp.shape[1] - 1, max_points).round().long()
+            mp, mm = mp[:, idx], mm[:, idx]
+        if mp is not s.map_polylines:
+            changes.update(map_polylines=mp, map_polylines_mask=mm)
+    return dataclasses.replace(s, **changes) if changes else s
+
+
+def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = False,
+                    caps: tuple[int, int, int] | None = (MAX_NEIGHBOURS, MAX_MAP_POLYLINES, MAX_POLYLINE_POINTS),
+                    ) -> SceneBatch:
+    """Validate and pad a list of samples into a :class:`SceneBatch`. ``caps`` = (max neighbours,
+    max map polylines, max points per polyline), see :data:`MAX_NEIGHBOURS` (``None``: no caps).
 
     Raises:
         BatchValidationError: on an empty list, a sample that breaks the contract (NaN/inf, shapes,
@@ -329,6 +374,8 @@ def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = 
         raise BatchValidationError("collate_samples got an empty list of samples")
     for s in samples:
         s.validate(require_future=require_future)
+    if caps is not None:
+        samples = [cap_sample(s, *caps) for s in samples]
     first = samples[0]
     for s in samples[1:]:
         if s.target_history.shape != first.target_history.shape:

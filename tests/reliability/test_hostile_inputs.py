@@ -339,3 +339,39 @@ def test_synthetic_empty_split_fails_naming_the_option(bad):
     dm = SyntheticDataModule(**{"num_train": 4, "num_val": 4, "num_test": 4, **bad})
     with pytest.raises(ValueError, match=f"{next(iter(bad))} must be positive"):
         dm.setup("fit" if "num_val" in bad else "test")
+
+
+# ---------------------------------------------------------------------------------------------- caps
+def test_an_extreme_scene_is_capped_to_the_nearest_elements():
+    from causaltraj.data.batch import MAX_MAP_POLYLINES, MAX_NEIGHBOURS, MAX_POLYLINE_POINTS
+
+    g = torch.Generator().manual_seed(0)
+    n_nb, n_pl, n_pt, t_h = 3000, 2000, 400, 4
+    nb = torch.randn(n_nb, t_h, 6, generator=g) * 100
+    nb_mask = torch.rand(n_nb, t_h, generator=g) > 0.3
+    pl = torch.randn(n_pl, n_pt, 8, generator=g) * 100
+    pl_mask = torch.ones(n_pl, n_pt, dtype=torch.bool)
+    small = samples().example()
+    big = TrajectorySample(target_history=torch.zeros(t_h, 6), target_history_mask=torch.ones(t_h, dtype=torch.bool),
+                           neighbour_history=nb, neighbour_history_mask=nb_mask,
+                           neighbour_type=torch.arange(n_nb) % 4, origin=torch.zeros(2), heading=torch.zeros(()),
+                           sample_id="huge", map_polylines=pl, map_polylines_mask=pl_mask,
+                           future=torch.zeros(3, 2), future_mask=torch.ones(3, dtype=torch.bool))
+    small.target_history = small.target_history[:t_h]
+    batch = collate_samples([big, small], require_future=True)
+    assert batch.neighbour_history.shape[1] == MAX_NEIGHBOURS
+    assert batch.map_polylines.shape[1:3] == (MAX_MAP_POLYLINES, MAX_POLYLINE_POINTS)
+    # independent selection: distance of each neighbour's last valid position, nearest first
+    last = torch.tensor([max((t for t in range(t_h) if nb_mask[i, t]), default=0) for i in range(n_nb)])
+    dist = [float(nb[i, last[i], :2].norm()) if nb_mask[i].any() else float("inf") for i in range(n_nb)]
+    expected = sorted(sorted(range(n_nb), key=lambda i: dist[i])[:MAX_NEIGHBOURS])
+    torch.testing.assert_close(batch.neighbour_history[0], nb[expected])
+    assert batch.neighbour_type[0].tolist() == [i % 4 for i in expected]
+    near_pl = sorted(sorted(range(n_pl), key=lambda i: float(pl[i, :, :2].norm(dim=-1).min()))[:MAX_MAP_POLYLINES])
+    kept = batch.map_polylines[0]
+    torch.testing.assert_close(kept[:, 0], pl[near_pl, 0])  # both ends of every polyline survive
+    torch.testing.assert_close(kept[:, -1], pl[near_pl, -1])
+    # the small scene is untouched, and caps=None keeps everything
+    n_small = small.neighbour_history.shape[0]
+    torch.testing.assert_close(batch.neighbour_history[1, :n_small], small.neighbour_history)
+    assert collate_samples([big], require_future=True, caps=None).neighbour_history.shape[1] == n_nb
