@@ -96,3 +96,21 @@ def test_ground_truth_selection_needs_maneuver_modes(datamodule):
     assert torch.equal(select_trajectory(one, batch, "ground_truth"), one.trajectories)  # one mode: no choice
     with pytest.raises(ValueError, match="maneuver_selection"):
         HighwayTask(ConstantVelocity(25), maneuver_selection="oracle")
+
+
+def test_init_weights_loads_for_test_so_the_flag_can_change(datamodule, tmp_path):
+    trained = HighwayTask(FixedManeuverModel())
+    with torch.no_grad():
+        trained.model.dummy.fill_(0.5)  # shifts every mode by 0.5 m along x
+    trainer = pl.Trainer(accelerator="cpu", logger=False, enable_progress_bar=False, enable_checkpointing=False)
+    trainer.strategy.connect(trained)
+    ckpt = tmp_path / "w.ckpt"
+    trainer.save_checkpoint(ckpt)
+    fresh = HighwayTask(FixedManeuverModel(), maneuver_selection="ground_truth", init_weights=str(ckpt))
+    out = _test(fresh, datamodule)
+    assert float(fresh.model.dummy) == 0.5 and out["test/maneuver_ground_truth"] == 1.0
+    ds = datamodule.datasets["test"]
+    mode = np.array([ds[i].lateral_maneuver * 2 + ds[i].longitudinal_maneuver for i in range(len(ds))])
+    traj = np.zeros((len(ds), 25, 2))
+    traj[..., 0] = (mode + 1.5)[:, None]
+    np.testing.assert_allclose(out["test/RMSE_5s"], _expected_rmse(traj, datamodule)[-1], rtol=1e-5)
