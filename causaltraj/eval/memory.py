@@ -131,13 +131,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--md", default=None, help="also write the markdown table to this file (atomically)")
     parser.add_argument("overrides", nargs="*", help="config overrides after --, e.g. -- --data.num_val 128")
     args = parser.parse_args(argv)
-    rows = []
+    rows, failed = [], []
     for config in args.config:
-        result = {"config": config}
-        for phase in PHASES:
-            m = run_isolated(config, phase, args.batch_size, args.split, args.threads, list(args.overrides))
-            result.update({f"{phase}_peak_mib": round(m["peak_mib"], 1), f"{phase}_rss_mib": round(m["rss_mib"], 1),
-                           "batch_size": m["batch_size"], "params": m["params"]})
+        result: dict = {"config": config}
+        try:
+            for phase in PHASES:
+                m = run_isolated(config, phase, args.batch_size, args.split, args.threads, list(args.overrides))
+                result.update({f"{phase}_peak_mib": round(m["peak_mib"], 1),
+                               f"{phase}_rss_mib": round(m["rss_mib"], 1),
+                               "batch_size": m["batch_size"], "params": m["params"]})
+        except RuntimeError as err:  # one broken config does not hide the others
+            print(f"FAILED {err}", flush=True)
+            failed.append(config)
+            continue
         rows.append(result)
         print(json.dumps(result), flush=True)
     title = (f"Peak CPU memory per step ({args.threads} torch thread(s); method: Linux VmHWM, see "
@@ -153,4 +159,4 @@ def main(argv: list[str] | None = None) -> int:
         from causaltraj.io import atomic_write_bytes
 
         atomic_write_bytes(args.md, table.encode())
-    return 0
+    return 1 if failed else 0
