@@ -48,7 +48,8 @@ DT = 1.0 / SAMPLE_RATE_HZ
 
 
 class HighwayDataset(Dataset):
-    """Samples of one split (``split`` None: all) as :class:`TrajectorySample` (built per item).
+    """Samples of one split (``split`` None: all) as :class:`TrajectorySample`, gathered from the
+    index arrays a batch at a time (:meth:`__getitems__`).
 
     Args:
         samples: the index arrays.

@@ -214,7 +214,7 @@ def select_targets(rec: HighwayRecording, cfg: HighwaySampleConfig) -> np.ndarra
     cand = cand[ok]
     steps = np.arange(1, cfg.future_steps + 1) * rec.step
     fut = lookup(np.repeat(tidx[cand], len(steps)), (rec.frame[cand][:, None] + steps).ravel())
-    return cand[(fut.reshape(len(cand), -1) >= 0).sum(1) >= cfg.min_future_steps]
+    return cand[(fut.reshape(len(cand), len(steps)) >= 0).sum(1) >= cfg.min_future_steps]
 
 
 def assemble(rec: HighwayRecording, targets: np.ndarray, lateral: np.ndarray, longitudinal: np.ndarray,

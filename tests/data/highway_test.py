@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from causaltraj.data.batch import collate_samples
@@ -129,3 +130,15 @@ def test_datamodule_builds_caches_and_reads_mat_splits(tmp_path):
     dm.setup("fit")
     dm.setup("test")
     assert {k: len(v) for k, v in dm.datasets.items()} == {"train": 77, "val": 11, "test": 11}
+
+
+def test_a_recording_without_targets_is_an_error_not_an_empty_dataset(tmp_path):
+    csv_path = nf.write_csv(tmp_path / "t.csv")
+    lines = csv_path.read_bytes().decode("utf-8-sig").split("\r\n")
+    short = [lines[0]] + [ln for ln in lines[1:] if ln.startswith("5,") and int(ln.split(",")[1]) < 20]
+    path = tmp_path / "short.csv"
+    path.write_text("\r\n".join(short) + "\r\n", encoding="utf-8-sig")  # 19 frames: < 3 s of history
+    s = build_samples(read_ngsim_csv(path)[0])
+    assert s.num_samples == 0 and s.history.shape == (0, 16) and s.neighbour_offsets.tolist() == [0]
+    with pytest.raises(ValueError, match="split 'train' has 0 samples"):
+        NgsimDataModule(files=[str(path)]).setup("fit")
