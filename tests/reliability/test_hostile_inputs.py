@@ -12,7 +12,7 @@ Documented semantics checked here:
 * undamaged files, including one-frame agents, scenes without neighbours and coordinates around
   ±1e6 m, give exactly the windows an independent count predicts, and the ground truth mapped back
   to the global frame equals the rows of the file within float32 resolution of the global
-  coordinate (``SceneBatch.origin`` is float32: ~0.06 m at 1e6 m — see docs/scaling.md).
+  coordinate (``SceneBatch.origin`` is float32: ~0.07 m at 1e6 m — see docs/scaling.md).
 """
 
 from __future__ import annotations
