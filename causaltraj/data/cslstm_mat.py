@@ -86,7 +86,7 @@ def _h5_cell(f, ref) -> np.ndarray:
 
 
 def read_cslstm_mat(path: str | Path, cfg: HighwaySampleConfig | None = None, layout: str = "cslstm",
-                    rate_hz: int = 10, dataset: str = "ngsim") -> HighwaySamples:
+                    rate_hz: int = 10) -> HighwaySamples:
     """Samples of one CS-LSTM ``.mat`` file (one recording per dataset id), in metres.
 
     The split of every sample is the file's (``TrainSet`` → train, ``ValSet`` → val, ``TestSet`` →

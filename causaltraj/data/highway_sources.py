@@ -61,7 +61,7 @@ def samples_from_file(dataset: str, path: str | Path, cfg: HighwaySampleConfig,
     """Read one input file and build its samples (one or more recordings)."""
     path = Path(path)
     if path.suffix == ".mat":
-        return read_cslstm_mat(path, cfg, layout=mat_layout, dataset=dataset)
+        return read_cslstm_mat(path, cfg, layout=mat_layout)  # the same layout for every dataset
     if dataset == "mocad":
         raise ValueError(f"{path}: MoCAD is read from CS-LSTM-layout .mat files only")
     recs = read_highd(path) if dataset == "highd" else read_ngsim(path, geometry=geometry)
