@@ -20,6 +20,7 @@ from causaltraj.data.ngsim import (
     read_ngsim_txt,
     read_tidy_table,
 )
+from causaltraj.data.roadway_geometry import read_roadway_geometry
 
 sys.path.insert(0, str(Path(__file__).parent))
 import ngsim_fixture as nf
@@ -186,3 +187,23 @@ def test_real_i80_parquet():
     expected = sum(1 for v, f in key if f % 2 == 0 and (v, f - 30) in key
                    and any((v, f + 2 * k) in key for k in range(1, 26)))
     assert s.num_samples == expected
+
+
+def test_real_roadway_geometry_files():
+    folder = _need(SHARED / "roadway_geometry")
+    centre = read_roadway_geometry(folder / "centerlines80.txt")
+    assert list(centre)[:2] == ["centerline4", "centerline5"] and len(centre) == 8
+    assert centre["centerline4"].shape == (626, 2)
+    np.testing.assert_allclose(centre["centerline4"][0], [6042906.062733, 2132814.069131])
+    bounds = read_roadway_geometry(folder / "boundaries101.txt")
+    assert list(bounds) == [f"BOUNDARY {k}" for k in range(1, 13)] and bounds["BOUNDARY 1"].shape == (12, 2)
+    for name in ("centerlines101.txt", "boundaries80.txt"):
+        lines = read_roadway_geometry(folder / name)
+        assert all(np.isfinite(p).all() and len(p) >= 2 for p in lines.values())
+
+
+def test_geometry_block_with_too_few_points(tmp_path):
+    path = tmp_path / "g.txt"
+    path.write_text("CENTERLINES\n1\nCENTERLINE\nlane1\n3\n 1.0 2.0\n 3.0 4.0\nCENTERLINE\n")
+    with pytest.raises(HighwayFormatError, match=r"g\.txt:8: expected 'X Y', got 'CENTERLINE'"):
+        read_roadway_geometry(path)
