@@ -21,9 +21,10 @@ import numpy as np
 
 from causaltraj.data.highway_samples import HighwaySampleConfig, HighwaySamples
 
-CACHE_VERSION = 1
-#: narrow dtypes on disk (row indices int32: a cache holds < 2³¹ rows); readers index with them as they are
-_DTYPES = {"lat": np.float32, "lon": np.float32, "lane": np.int16, "agent_type": np.int8, "vehicle_id": np.int64,
+CACHE_VERSION = 2  # 2: positions float64
+#: dtypes on disk: narrow ints (row indices int32: a cache holds < 2³¹ rows), positions float64 (float32
+#: would put ~1e-3 m/s² of noise on accelerations 700 m down the road)
+_DTYPES = {"lat": np.float64, "lon": np.float64, "lane": np.int16, "agent_type": np.int8, "vehicle_id": np.int64,
            "frame": np.int64, "line": np.int64, "recording": np.int32, "target": np.int32, "history": np.int32,
            "future": np.int32, "lateral": np.int8, "longitudinal": np.int8, "split": np.int8,
            "neighbour_offsets": np.int64, "neighbour_history": np.int32, "neighbour_cell": np.int16,

@@ -45,7 +45,7 @@ def test_preprocess_writes_a_keyed_cache_and_reuses_it(tmp_path, capsys):
     assert meta["config"]["history_steps"] == 16 and cached.recording_names == built.recording_names
     for name, array in built.arrays().items():
         np.testing.assert_allclose(np.asarray(cached.arrays()[name], dtype=np.float64), array,
-                                   atol=1e-4 if name in ("lat", "lon") else 0, err_msg=name)
+                                   atol=0, err_msg=name)
     assert preprocess(["--dataset", "ngsim", "--input", str(csv_path), "--output", str(out), "--no-progress"]) == 0
     assert "cache exists" in capsys.readouterr().out
     # another option is another key, hence another folder
@@ -142,3 +142,19 @@ def test_a_recording_without_targets_is_an_error_not_an_empty_dataset(tmp_path):
     assert s.num_samples == 0 and s.history.shape == (0, 16) and s.neighbour_offsets.tolist() == [0]
     with pytest.raises(ValueError, match="split 'train' has 0 samples"):
         NgsimDataModule(files=[str(path)]).setup("fit")
+
+
+def test_datamodule_reads_a_preprocessed_cache(tmp_path):
+    csv_path = nf.write_csv(tmp_path / "t.csv")
+    assert preprocess(["--dataset", "ngsim", "--input", str(csv_path), "--output", str(tmp_path / "c"),
+                       "--no-progress"]) == 0
+    folder = _cache_of(tmp_path / "c")
+    dm = NgsimDataModule(cache=str(folder), map_source="lanes")
+    dm.setup("fit")
+    direct = HighwayDataset(build_samples(read_ngsim_csv(csv_path)[0]), "train", "lanes")
+    a, b = dm.datasets["train"][10], direct[10]
+    assert a.sample_id == b.sample_id
+    for name in ("target_history", "neighbour_history", "future", "map_polylines"):
+        torch.testing.assert_close(getattr(a, name), getattr(b, name), atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="was built with"):
+        NgsimDataModule(cache=str(folder), future_steps=20).setup("fit")
