@@ -57,14 +57,16 @@ def read_csv_checked(path: Path, columns: tuple[str, ...], numeric: tuple[str, .
     if not path.is_file():
         raise FileNotFoundError(f"HighD file not found: {path}")
     try:
-        df = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=True, encoding="utf-8-sig")
+        df = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False, encoding="utf-8-sig")
     except pd.errors.ParserError as exc:
         raise HighwayFormatError(f"{path}: {exc}") from None
     df.columns = [c.strip() for c in df.columns]
     missing = [c for c in columns if c not in df.columns]
     if missing:
         raise HighwayFormatError(f"{path}:1: missing column(s) {missing}; the HighD layout has {', '.join(columns)}")
-    lines = np.arange(len(df), dtype=np.int64) + 2
+    lines = np.arange(len(df), dtype=np.int64) + 2  # blank lines are kept as rows, so this is the file line
+    blank = (df == "").all(axis=1).to_numpy()
+    df, lines = df[~blank].reset_index(drop=True), lines[~blank]
     filled = (df != "").to_numpy()
     present = filled.shape[1] - np.argmax(filled[:, ::-1], axis=1) if len(df) else np.zeros(0, int)
     short = present < df.shape[1]
