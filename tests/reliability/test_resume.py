@@ -131,3 +131,30 @@ def test_truncated_checkpoint_is_reported_with_its_file_name(tmp_path):
         bad.write_bytes(data[:cut])
         with pytest.raises(CorruptFileError, match=rf"{bad.name}.*{cut} bytes on disk"):
             trainer.test(task, datamodule=dm, ckpt_path=str(bad))
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_resumable_loader_continues_the_epoch_it_was_saved_in(workers):
+    dm = SyntheticDataModule(num_train=37, num_val=8, num_test=8, batch_size=5, num_workers=workers)
+    dm.setup("fit")
+
+    def epoch_ids(loader, epoch):
+        loader.sampler.set_epoch(epoch)
+        return [b.sample_ids for b in loader]
+
+    first = dm.train_dataloader()
+    full = epoch_ids(first, 3)
+    assert len(full) == 8 and sorted(i for b in full for i in b) == sorted(dm.datasets["train"][i].sample_id
+                                                                           for i in range(37))
+    assert full != epoch_ids(first, 4)  # a new permutation every epoch...
+    assert full == epoch_ids(dm.train_dataloader(), 3)  # ...the same one for the same (seed, epoch)
+    it = iter(first)
+    first.sampler.set_epoch(3)
+    seen = [next(it).sample_ids for _ in range(3)]
+    state = first.state_dict()
+    assert state == {"epoch": 3, "batches": 3} and seen == full[:3]
+    resumed = dm.train_dataloader()  # a fresh process: new loader, state from the checkpoint
+    resumed.load_state_dict(state)
+    assert [b.sample_ids for b in resumed] == full[3:]
+    assert resumed.state_dict() == {"epoch": 3, "batches": 8}
+    assert epoch_ids(resumed, 4) == epoch_ids(first, 4)  # later epochs are whole again
