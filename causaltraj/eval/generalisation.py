@@ -215,8 +215,8 @@ def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: l
         diag = np.diag(m)
         off = m[~np.eye(len(domains), dtype=bool)]
         if np.isfinite(diag).all() and off.size and np.isfinite(off).all():
-            md += [(f"mean in-domain {diag.mean():.3f}, mean cross-domain {off.mean():.3f} "
-                   f"({100 * (off.mean() / diag.mean() - 1):+.1f} %)"), ""]
+            md += [(f"mean of the diagonal (train domain = test domain) {diag.mean():.3f}, mean off the "
+                    f"diagonal {off.mean():.3f} ({100 * (off.mean() / diag.mean() - 1):+.1f} %)"), ""]
     if ks_rows:
         from causaltraj.eval.domain_statistics import to_markdown
 
