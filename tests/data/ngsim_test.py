@@ -3,6 +3,7 @@ readers on the real Peachtree rows and the I-80 parquet of ../shared/data (skipp
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from causaltraj.data.roadway_geometry import read_roadway_geometry
 sys.path.insert(0, str(Path(__file__).parent))
 import ngsim_fixture as nf
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ngsim"
+SHARED = Path(os.environ.get("CAUSALTRAJ_SHARED_DATA", Path(__file__).resolve().parents[3] / "shared" / "data")) / "ngsim"
 
 
 @pytest.fixture()
