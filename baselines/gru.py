@@ -80,7 +80,8 @@ class GRUPredictor(nn.Module):
         nb = self._encode_agents(batch.neighbour_history, batch.neighbour_history_mask, self.neighbour_gru)
         types = batch.neighbour_type.clamp(-1, _NUM_AGENT_TYPES - 1) % (_NUM_AGENT_TYPES + 1)
         nb = nb + self.type_embedding(types)
-        nb_mask = batch.neighbour_mask & self.use_neighbours
+        # a conditional, not `mask & bool`, so the module stays TorchScript-compatible
+        nb_mask = batch.neighbour_mask if self.use_neighbours else torch.zeros_like(batch.neighbour_mask)
         tokens = SceneTokens(target=target, neighbours=nb, neighbour_mask=nb_mask)
         if self.use_map:
             if batch.map_polylines is None or batch.map_polylines_mask is None:

@@ -14,14 +14,18 @@ import importlib
 import os
 import sys
 import tempfile
+import zipfile
 from collections.abc import Sequence
+from typing import Any
 
+from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
 from lightning.pytorch import LightningModule, Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI, SaveConfigCallback
 from lightning.pytorch.utilities import rank_zero_info
 
 from causaltraj.data.datamodule import TrajectoryDataModule
+from causaltraj.io import AtomicCheckpointIO, RNGStateCheckpoint, checked_read
 from causaltraj.tasks.trajectory import TrajectoryTask
 
 #: tool subcommands: name → "module:function(argv) -> int"
@@ -56,7 +60,22 @@ class SaveConfigBesideCheckpoints(SaveConfigCallback):
 
 
 class CausalTrajCLI(LightningCLI):
-    """LightningCLI that, after ``fit``, re-validates the best checkpoint and prints its metrics table."""
+    """LightningCLI that makes every run resumable and safe to interrupt, and, after ``fit``,
+    re-validates the best checkpoint and prints its metrics table.
+
+    Every trainer gets :class:`~causaltraj.io.AtomicCheckpointIO` (unless a config sets its own
+    checkpoint IO plugin: checkpoints are written to a temporary file and renamed, and a truncated
+    one is reported by name) and :class:`~causaltraj.io.RNGStateCheckpoint` (the global random
+    states travel in each checkpoint, so ``--ckpt_path last`` continues a killed run exactly).
+    """
+
+    def instantiate_trainer(self, **kwargs: Any) -> Trainer:
+        trainer = super().instantiate_trainer(**kwargs)
+        if type(trainer.strategy.checkpoint_io) is TorchCheckpointIO:
+            trainer.strategy.checkpoint_io = AtomicCheckpointIO()
+        if not any(isinstance(cb, RNGStateCheckpoint) for cb in trainer.callbacks):
+            trainer.callbacks.insert(0, RNGStateCheckpoint())
+        return trainer
 
     def after_fit(self) -> None:
         cb = self.trainer.checkpoint_callback
@@ -71,10 +90,21 @@ def _run_tool(name: str, argv: list[str]) -> int:
     return int(getattr(importlib.import_module(module), func)(argv) or 0)
 
 
+def _check_ckpt_path(args: list[str]) -> None:
+    """Name a truncated or damaged ``--ckpt_path`` file before LightningCLI's own ``torch.load`` of it
+    fails with PyTorch's anonymous "failed finding central directory" (a checkpoint is a zip archive)."""
+    for i, arg in enumerate(args):
+        value = arg.split("=", 1)[1] if arg.startswith("--ckpt_path=") else (
+            args[i + 1] if arg == "--ckpt_path" and i + 1 < len(args) else None)
+        if value and os.path.isfile(value):
+            checked_read(value, lambda p: zipfile.ZipFile(p).close(), "a Lightning checkpoint (zip archive)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] in TOOLS:
         return _run_tool(args[0], args[1:])
+    _check_ckpt_path(args)
     if argv is None:
         args = None  # let LightningCLI read sys.argv itself
     CausalTrajCLI(

@@ -138,3 +138,22 @@ def test_two_step_training_from_the_cli(tmp_path, monkeypatch):
     main(["fit", "--config", str(ROOT_CONFIGS / "synthetic" / "gru.yaml"), *quick])
     with pytest.raises(ValueError, match="does not fit this model"):
         main(["fit", "--config", config, f"--model.init_args.init_weights={gru}", *quick])
+
+
+def test_cli_checkpoints_are_atomic_and_a_truncated_one_is_named(tmp_path, monkeypatch):
+    from causaltraj.io import CorruptFileError
+
+    monkeypatch.chdir(tmp_path)
+    config = str(ROOT_CONFIGS / "synthetic" / "gru.yaml")
+    quick = ["--trainer.max_epochs", "1", "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "1",
+             "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC]
+    assert main(["fit", "--config", config, *quick]) == 0
+    ckpt_dir = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints"
+    assert not list(ckpt_dir.glob("*.tmp*"))  # no temporary file left behind
+    import torch
+
+    assert "RNGStateCheckpoint" in torch.load(ckpt_dir / "last.ckpt", weights_only=False)["callbacks"]
+    best = ckpt_dir / "best.ckpt"
+    best.write_bytes(best.read_bytes()[:-100])
+    with pytest.raises(CorruptFileError, match="best.ckpt"):
+        main(["test", "--config", config, "--ckpt_path", str(best), *quick])

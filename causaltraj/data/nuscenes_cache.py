@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from causaltraj.data.nuscenes_extract import ExtractionOptions, NuScenesExtractor
+from causaltraj.io import checked_read
 
 #: record fields whose first axis varies per record
 RAGGED: tuple[str, ...] = ("agents_xy", "agents_yaw", "agents_mask", "agents_type", "map_points", "map_mask",
@@ -68,7 +69,9 @@ class CacheReader:
         if not meta.is_file():
             raise FileNotFoundError(f"nuScenes cache {self.path} does not exist (no {meta.name} in it)")
         self.meta = json.loads(meta.read_text())
-        self.arrays = {p.stem: np.load(p, mmap_mode="r", allow_pickle=False) for p in sorted(self.path.glob("*.npy"))}
+        self.arrays = {p.stem: checked_read(p, lambda f: np.load(f, mmap_mode="r", allow_pickle=False),
+                                            "a cache array (.npy); rebuild the cache with --overwrite")
+                       for p in sorted(self.path.glob("*.npy"))}
         missing = [f for f in self.meta.get("fields", []) if f not in self.arrays]
         if missing:
             raise FileNotFoundError(f"nuScenes cache {self.path} lacks {missing}: rebuild it (--overwrite)")

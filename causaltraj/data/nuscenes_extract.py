@@ -30,6 +30,7 @@ import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -130,6 +131,17 @@ def _category_type(name: str) -> int:
     return -1  # barriers, cones, animals, debris: not agents
 
 
+def _unreadable_table(dataroot: str, version: str) -> str:
+    """The first table of ``<dataroot>/<version>/`` that does not parse (only called after a failure,
+    so the good path never reads the tables twice)."""
+    for path in sorted(Path(dataroot, version).glob("*.json")):
+        try:
+            json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            return str(path)
+    return f"a table under {Path(dataroot, version)}"
+
+
 class NuScenesExtractor:
     """Opens the devkit objects of one database and extracts records (module docstring).
 
@@ -146,7 +158,11 @@ class NuScenesExtractor:
 
         check_layout(dataroot, version)
         self.dataroot, self.version, self.options = dataroot, version, options
-        self.nusc = NuScenes(version=version, dataroot=dataroot, verbose=False)
+        try:
+            self.nusc = NuScenes(version=version, dataroot=dataroot, verbose=False)
+        except json.JSONDecodeError as err:
+            raise NuScenesDataError(f"nuScenes: {_unreadable_table(dataroot, version)} is not valid JSON "
+                                    f"(truncated or damaged?): {err}") from err
         self.helper = PredictHelper(self.nusc)
         locations = sorted({log["location"] for log in self.nusc.log})
         unknown = [loc for loc in locations if loc not in REGIONS]

@@ -1,11 +1,12 @@
 """Hostile inputs for the nuScenes reader: a damaged table or cache must fail naming the file.
 
-Both are xfail (strict) today — found by these tests, fixes belong to the nuScenes modules:
+Found by these tests and fixed:
 
-* a truncated ``.npy`` of the preprocessing cache fails in ``np.load(mmap_mode="r")`` with numpy's
-  "mmap length is greater than file size" (no file name): ``CacheReader`` could load each array
+* a truncated ``.npy`` of the preprocessing cache failed in ``np.load(mmap_mode="r")`` with numpy's
+  "mmap length is greater than file size" (no file name): ``CacheReader`` now loads each array
   through :func:`causaltraj.io.checked_read` (a CorruptFileError naming the file);
-* a truncated devkit JSON table fails in the devkit's ``json.load`` with a bare JSONDecodeError.
+* a truncated devkit JSON table failed in the devkit's ``json.load`` with a bare JSONDecodeError; the
+  extractor now names the first table that does not parse.
 
 The passing test checks the good path the others damage: the fixture's cache reads back.
 """
@@ -43,7 +44,6 @@ def test_the_cache_reads_back(cached):
     assert len(reader) > 0 and set(reader[0]) >= {"future", "heading"}
 
 
-@pytest.mark.xfail(strict=True, reason="nuscenes_cache.CacheReader: np.load(mmap) error does not name the file")
 def test_a_truncated_cache_array_is_reported_with_its_file(cached, tmp_path):
     import shutil
 
@@ -56,7 +56,6 @@ def test_a_truncated_cache_array_is_reported_with_its_file(cached, tmp_path):
         CacheReader(copy)[0]
 
 
-@pytest.mark.xfail(strict=True, reason="a truncated devkit table raises a bare JSONDecodeError (no file name)")
 def test_a_truncated_table_is_reported_with_its_file(tmp_path):
     root = fx.write_nuscenes_fixture(tmp_path / "data")
     table = next(root.rglob("sample_annotation.json"))
