@@ -92,6 +92,8 @@ def read_ngsim_csv(path: str | Path, max_lane: int | None = None,
     lines = np.arange(len(df), dtype=np.int64) + 2  # header is line 1
     empty = (df == "").all(axis=1).to_numpy()
     df, lines = df[~empty], lines[~empty]
+    if len(df) == 0:
+        raise HighwayFormatError(f"{path}: no data rows after the header (empty or truncated file)")
     ncols = len(header)
     filled = (df != "").to_numpy()
     present = filled.shape[1] - np.argmax(filled[:, ::-1], axis=1)  # fields up to the last non-empty one
@@ -177,6 +179,8 @@ def read_tidy_table(path: str | Path, rate_hz: int = RATE_HZ, units: str = "m") 
             i = int(np.argmax(bad))
             raise _fail_row(path, int(lines[i]), f"{'row' if path.suffix == '.parquet' else 'line'} holds a "
                                                  f"missing or non-numeric {key!r}")
+    if units not in ("m", "ft"):
+        raise ValueError(f"{path}: units must be 'm' or 'ft', got {units!r}")
     scale = FEET if units == "ft" else 1.0
     vid = cols["vehicle_id"].astype(np.int64)
     return HighwayRecording.from_rows(

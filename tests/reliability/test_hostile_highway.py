@@ -107,8 +107,6 @@ def test_ngsim_csv_on_hostile_files(tmp_path, rows, data):
         assert f"{path}:{bad_line}:" in text and (message in text or "truncated row" in text), text
 
 
-@pytest.mark.xfail(strict=True, reason="read_tidy_table treats any units other than 'ft' as metres; it should "
-                                        "reject unknown units metadata (causaltraj/data/ngsim.py, owner: highway)")
 def test_tidy_table_rejects_unknown_units(tmp_path):
     path = tmp_path / "tidy.csv"
     pd.DataFrame({"vehicle_id": [1, 1], "frame": [1, 2], "local_x": [1.0, 1.0], "local_y": [0.0, 1.0],
@@ -116,3 +114,10 @@ def test_tidy_table_rejects_unknown_units(tmp_path):
     assert read_tidy_table(path, units="ft").lon[1] == pytest.approx(FEET)
     with pytest.raises((HighwayFormatError, ValueError), match="units"):
         read_tidy_table(path, units="km")
+
+
+def test_a_header_only_ngsim_csv_is_an_error_not_zero_recordings(tmp_path):
+    path = tmp_path / "header_only.csv"
+    path.write_text(",".join(CSV_REQUIRED) + "\n")
+    with pytest.raises(HighwayFormatError, match="no data rows"):
+        read_ngsim_csv(path)
