@@ -144,6 +144,7 @@ class TrajectoryDataModule(pl.LightningDataModule):
         self.eval_transforms = list(eval_transforms or [])
         self.transform_seed = transform_seed
         self._generators: dict[str, tuple[tuple, torch.Generator]] = {}
+        self._runs = 0  # trainer runs finished (teardown), so back-to-back test runs restart the eval stream
 
     def build_dataset(self, split: Split) -> Dataset:
         raise NotImplementedError
@@ -168,14 +169,18 @@ class TrajectoryDataModule(pl.LightningDataModule):
 
     def _generator(self, stream: str) -> torch.Generator:
         """The generator of ``stream``; the eval stream restarts whenever a new evaluation run begins
-        (a change of trainer function, stage, epoch or global step), so each run sees the same draws."""
+        (a new trainer run, or a change of trainer function, stage, epoch or global step), so each
+        run sees the same draws."""
         key: tuple = (stream,)
         if stream == "eval" and self.trainer is not None:
             state = self.trainer.state
-            key = (stream, state.fn, state.stage, self.trainer.current_epoch, self.trainer.global_step)
+            key = (stream, self._runs, state.fn, state.stage, self.trainer.current_epoch, self.trainer.global_step)
         if self._generators.get(stream, (None,))[0] != key:
             self._generators[stream] = (key, torch.Generator().manual_seed(self.transform_seed + (stream == "eval")))
         return self._generators[stream][1]
+
+    def teardown(self, stage: str) -> None:
+        self._runs += 1
 
     def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
         if not isinstance(batch, SceneBatch):

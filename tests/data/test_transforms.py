@@ -123,3 +123,22 @@ def test_invalid_parameters_are_rejected():
         RandomMirror(1.5)
     with pytest.raises(ValueError, match="start with x, y"):
         RandomMirror().bind(("vx", "vy"), None)
+
+
+def test_back_to_back_test_runs_see_the_same_eval_perturbations():
+    import lightning.pytorch as pl
+
+    from causaltraj.baselines import ConstantVelocity
+    from causaltraj.data.transforms import DropFrames
+    from causaltraj.tasks.trajectory import TrajectoryTask
+
+    dm = SyntheticDataModule(num_train=8, num_val=8, num_test=40, batch_size=8,
+                             eval_transforms=[DropFrames(0.4)], transform_seed=5)
+    task = TrajectoryTask(model=ConstantVelocity(future_steps=12), eval_modes=[1])
+    trainer = pl.Trainer(logger=False, enable_progress_bar=False, enable_model_summary=False)
+    first = trainer.test(task, datamodule=dm, verbose=False)[0]
+    second = trainer.test(task, datamodule=dm, verbose=False)[0]
+    assert first == second
+    clean = pl.Trainer(logger=False, enable_progress_bar=False, enable_model_summary=False).test(
+        task, datamodule=SyntheticDataModule(num_train=8, num_val=8, num_test=40, batch_size=8), verbose=False)[0]
+    assert clean["test/minADE_1"] != first["test/minADE_1"]  # the perturbation is applied
