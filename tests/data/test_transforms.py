@@ -127,8 +127,8 @@ def test_invalid_parameters_are_rejected():
 
 def test_back_to_back_test_runs_see_the_same_eval_perturbations():
     import lightning.pytorch as pl
-
     from causaltraj.baselines import ConstantVelocity
+
     from causaltraj.data.transforms import DropFrames
     from causaltraj.tasks.trajectory import TrajectoryTask
 
