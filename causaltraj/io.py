@@ -53,6 +53,15 @@ class CorruptFileError(RuntimeError):
     """A file exists but is truncated or damaged; the message names the file and what was expected."""
 
 
+def _default_file_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_FILE_MODE = _default_file_mode()
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> Path:
     """Write ``path`` atomically: ``write(f)`` fills a temporary binary file in the same folder,
     which is then fsync'ed and renamed onto ``path``. Creates missing parent folders. Returns ``path``."""
@@ -64,6 +73,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, _FILE_MODE)  # mkstemp makes 0600 files; publish with the usual umask-based mode
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -19,10 +19,7 @@ name, e.g. ``causaltraj_D::configs/synthetic/causaltraj.yaml::--model.init_args.
 from __future__ import annotations
 
 import argparse
-import csv
-import os
 import statistics
-import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -31,6 +28,7 @@ from pathlib import Path
 import torch
 
 from causaltraj.eval.tables import atomic_write_text as _atomic_write
+from causaltraj.eval.tables import write_csv
 
 
 @dataclass
@@ -185,15 +183,13 @@ def write_tables(results: list[RunResult], out_dir: Path, primary: str,
                 md.append(f"| {name} | {a.metrics[primary]:.3f} | {b.metrics[primary]:.3f} | {100 * gap:+.1f} % |")
     md_path, csv_path = out_dir / "compare.md", out_dir / "compare.csv"
     _atomic_write(md_path, "\n".join(md) + "\n")
-    fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".csv.tmp")
-    with os.fdopen(fd, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["model", "split", *metric_names, "params", "latency_ms", "fit_s", f"rel_{primary}", "error"])
-        for r in results:
-            change = rel.get((r.name, r.split), {}).get(primary)
-            writer.writerow([r.name, r.split, *[r.metrics.get(m, "") for m in metric_names], r.params or "",
-                             r.latency_ms or "", r.fit_seconds or "", "" if change is None else change, r.error or ""])
-    os.replace(tmp, csv_path)
+    rows = []
+    for r in results:
+        change = rel.get((r.name, r.split), {}).get(primary)
+        rows.append([r.name, r.split, *[r.metrics.get(m, "") for m in metric_names], r.params or "",
+                     r.latency_ms or "", r.fit_seconds or "", "" if change is None else change, r.error or ""])
+    write_csv(csv_path, ["model", "split", *metric_names, "params", "latency_ms", "fit_s", f"rel_{primary}", "error"],
+              rows)
     return md_path, csv_path
 
 

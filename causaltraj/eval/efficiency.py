@@ -35,8 +35,9 @@ def measure_config(spec: str, batch_size: int, repeats: int, overrides: list[str
     cli = _build(config, 0, [*own, *overrides])
     task, dm = cli.model, cli.datamodule
     if ckpt is not None:
-        state = torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"]
-        task.load_state_dict(state, strict=False)
+        from causaltraj.eval.export import load_task_weights
+
+        load_task_weights(task, ckpt)  # names a damaged file or a checkpoint of another model
     dm.setup("validate")
     dataset = dm.datasets["val"]
     if len(dataset) < batch_size:

@@ -28,6 +28,7 @@ import argparse
 import ctypes
 import json
 import multiprocessing as mp
+import queue as queue_module
 import re
 from pathlib import Path
 
@@ -115,7 +116,16 @@ def run_isolated(config: str, phase: str, batch_size: int | None, split: str, th
     queue = ctx.Queue()
     proc = ctx.Process(target=_child, args=(queue, config, phase, batch_size, split, threads, overrides))
     proc.start()
-    status, value = queue.get()
+    # poll, so that a child killed by the OOM killer or a signal is reported instead of waited for forever
+    while True:
+        try:
+            status, value = queue.get(timeout=1.0)
+            break
+        except queue_module.Empty:
+            if not proc.is_alive():
+                proc.join()
+                raise RuntimeError(f"{config} ({phase}): the measuring process died with exit code "
+                                   f"{proc.exitcode} (killed for memory?)") from None
     proc.join()
     if status != "ok":
         raise RuntimeError(f"{config} ({phase}): {value}")

@@ -28,18 +28,16 @@ import json
 import os
 import re
 import statistics
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from causaltraj.io import atomic_write_bytes
+
 
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    # fsynced temp file + rename: result.json marks a run as done, so it must never be half-written
+    atomic_write_bytes(path, text.encode())
 
 
 def _absolute(overrides: Sequence[str]) -> list[str]:
