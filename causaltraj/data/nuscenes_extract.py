@@ -275,7 +275,7 @@ class NuScenesExtractor:
             "origin": origin, "heading": np.array([heading]),
             "region": np.array([REGIONS.index(location)], dtype=np.int64),
             "map_points": lanes.points, "map_mask": lanes.mask, "map_lane": lanes.lane,
-            "lane_edges": lanes.edges, "lane_tokens": lanes.lane_tokens[lanes.lane].astype("<U32"),
+            "lane_edges": lanes.edges, "lane_tokens": lanes.lane_tokens[lanes.lane].astype(str),
         }
         if self.static is not None:
             images = [self.static.make_representation(inst, sample_token),

@@ -63,6 +63,8 @@ def main(argv: Sequence[str]) -> int:
     extractor = None
     for split in args.splits:
         out = cache_path(args.output, args.version, split, options)
+        if args.limit is not None:  # a trial run never takes the place of the full cache training reads
+            out = out.with_name(f"{out.name}-first{args.limit}")
         if (out / "meta.json").is_file() and not args.overwrite:
             print(f"nuScenes {split}: {out} exists (use --overwrite to rebuild)")
             continue

@@ -242,6 +242,14 @@ def test_preprocess_command_writes_the_cache_training_reads(root, tmp_path, monk
     missing = NuScenesDataModule(str(root), fx.VERSION, cache_dir=str(tmp_path / "none"), build_cache=False)
     with pytest.raises(FileNotFoundError, match="causaltraj preprocess --dataset nuscenes"):
         missing.setup("test")
+    # a --limit trial run writes beside, never in place of, the cache that training reads
+    monkeypatch.undo()
+    trial = tmp_path / "trial"
+    assert preprocess(["--dataset", "nuscenes", "--dataroot", str(root), "--version", fx.VERSION, "--output",
+                       str(trial), "--splits", "val", "--limit", "3", "--no-progress"]) == 0
+    assert not (cache_path(trial, fx.VERSION, "val", ExtractionOptions()) / "meta.json").exists()
+    limited = cache_path(trial, fx.VERSION, "val", ExtractionOptions())
+    assert len(CacheReader(limited.with_name(limited.name + "-first3"))) == 3
 
 
 def _reference_cache(root: Path) -> Path:
