@@ -38,7 +38,7 @@ RATE_HZ = 10
 #: columns of the official CSV the reader needs (the others are ignored)
 CSV_REQUIRED: tuple[str, ...] = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Local_X", "Local_Y", "v_Class",
                                  "Lane_ID")
-CSV_OPTIONAL: tuple[str, ...] = ("Global_X", "Global_Y", "Location")
+CSV_OPTIONAL: tuple[str, ...] = ("Global_X", "Global_Y", "Location", "Global_Time")
 TXT_COLUMNS: tuple[str, ...] = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y",
                                 "Global_X", "Global_Y", "v_Length", "v_Width", "v_Class", "v_Vel", "v_Acc",
                                 "Lane_ID", "Preceding", "Following", "Space_Hdwy", "Time_Hdwy")
@@ -113,13 +113,20 @@ def read_ngsim_csv(path: str | Path, max_lane: int | None = None,
             raise _fail_row(path, int(lines[i]), f"column {c!r} is not a finite number: {df[c].iloc[i]!r}")
         values[c] = col
     location = df["Location"].to_numpy(str) if "Location" in df else np.full(len(df), path.stem)
+    # One recording per location and 15-minute period: the official files concatenate periods whose
+    # vehicle ids and Frame_IDs restart, and Global_Time − 100 ms · Frame_ID is constant within one.
+    if "Global_Time" in values:
+        period = np.round((values["Global_Time"] - 100.0 * values["Frame_ID"]) / 1000.0).astype(np.int64)
+    else:
+        period = np.zeros(len(location), dtype=np.int64)
+    groups = sorted(set(zip(location.tolist(), period.tolist(), strict=True)))
     recordings = []
-    for loc in np.unique(location):
-        sel = location == loc
+    for loc, per in groups:
+        sel = (location == loc) & (period == per)
         v = {k: a[sel] for k, a in values.items()}
         lane_cap = max_lane if max_lane is not None else MAX_LANE.get(str(loc).lower())
-        rec = _recording(f"{path.name}[{loc}]" if len(np.unique(location)) > 1 else path.name, path, v,
-                         lines[sel], lane_cap)
+        name = path.name if len(groups) == 1 else f"{path.name}[{loc}@{per}]"
+        rec = _recording(name, path, v, lines[sel], lane_cap)
         if geometry is not None:
             if "Global_X" not in v:
                 raise HighwayFormatError(f"{path}: geometry given but the file has no Global_X/Global_Y columns")

@@ -163,12 +163,19 @@ def _need(path: Path) -> Path:
 
 def test_real_peachtree_raw_rows():
     path = _need(SHARED / "peachtree_raw_sample" / "ngsim_first_10000.csv")
-    rec = read_ngsim(path)[0]
+    recordings = read_ngsim(path)
     raw = pd.read_csv(path, encoding="utf-8-sig", thousands=",")
-    assert len(rec) == len(raw) == 10000
+    # the sample spans two 15-minute periods (Global_Time − 100 ms · Frame_ID takes two values):
+    # one recording each, so vehicles of different periods are never neighbours
+    period = np.round((raw.Global_Time - 100 * raw.Frame_ID) / 1000).astype(int)
+    assert len(recordings) == period.nunique() == 2
+    assert sorted(len(r) for r in recordings) == sorted(period.value_counts().tolist())
+    assert sum(len(r) for r in recordings) == len(raw) == 10000
+    rec = max(recordings, key=len)
+    part = raw[period == period.value_counts().idxmax()]
     # vehicle ids are reused: (Vehicle_ID, Total_Frames) keys the tracks, so no frame repeats
-    assert len(np.unique(rec.track)) == len(raw.groupby(["Vehicle_ID", "Total_Frames"]))
-    assert rec.lon.max() == pytest.approx(raw.Local_Y.max() * 0.3048)
+    assert len(np.unique(rec.track)) == len(part.groupby(["Vehicle_ID", "Total_Frames"]))
+    assert rec.lon.max() == pytest.approx(part.Local_Y.max() * 0.3048)
     s = build_samples(rec)
     assert s.num_samples > 1000 and (s.history >= 0).all()
     # the history of each target is 3 s of its own track
