@@ -118,7 +118,10 @@ def read_cslstm_mat(path: str | Path, cfg: HighwaySampleConfig | None = None, la
             i = int(np.argmax(out))
             raise HighwayFormatError(f"{path}: traj row {i + 1}: {name} maneuver {v[i]} outside 1..{n}")
     stem = path.stem.lower().removesuffix("set")
-    split_code = SPLIT_OF_FILE.get(stem, 0)
+    if stem not in SPLIT_OF_FILE:  # never guess: a misnamed test file must not become training data
+        raise HighwayFormatError(f"{path}: cannot tell the split from the file name; expected "
+                                 f"TrainSet.mat, ValSet.mat or TestSet.mat (or train/val/test.mat)")
+    split_code = SPLIT_OF_FILE[stem]
     parts = []
     for ds in np.unique(traj[:, 0]).astype(np.int64):
         if not 1 <= ds <= len(tracks):

@@ -36,6 +36,7 @@ model:
 data:
   class_path: causaltraj.data.highway_dataset.HighDDataModule
   init_args:
+    min_future_steps: 25  # PiP's HighD rule: ≥ 50 future frames at 10 Hz (5 s) per sample
     files: [data/highD/data]
     cache_root: runs/cache
     map_source: none

@@ -93,3 +93,11 @@ def test_errors_name_the_file_and_row(tmp_path):
     scipy.io.savemat(tmp_path / "TrainSet.mat", {"traj": bad, "tracks": cells})
     with pytest.raises(HighwayFormatError, match=r"traj row 3: vehicle 1 has no frame 9999"):
         read_cslstm_mat(tmp_path / "TrainSet.mat")
+
+
+def test_a_file_name_without_a_split_is_an_error_not_training_data(tmp_path):
+    written = cf.write_v5(tmp_path / "v5")
+    misnamed = tmp_path / "mocad_test_v2.mat"
+    misnamed.write_bytes(Path(written[0]).read_bytes())
+    with pytest.raises(HighwayFormatError, match="cannot tell the split"):
+        read_cslstm_mat(misnamed)
