@@ -1,24 +1,37 @@
 #!/usr/bin/env bash
 # The trained-model tables of docs/real_data.md: ApolloScape (file splits of the configs) and ETH/UCY
-# (leave one scene out). Resumable: rerun the same script after an interruption; finished runs are
-# skipped and an interrupted one continues from its last checkpoint. One thread per run (2-core machine).
+# (leave one scene out). Budgets are fixed epoch counts (early stopping may end a run sooner), so a
+# rerun trains the same models whatever the machine's load. Resumable: rerun the same command after an
+# interruption; finished runs are skipped and an interrupted one continues from its last checkpoint.
+# One thread per run (a 2-core machine); the two parts can run side by side.
 # Usage: scripts/real_data_tables.sh [SHARED_DATA_DIR [apolloscape|ethucy|all]]   (default ../shared/data all)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${1:-../shared/data}
-PART=${2:-all}   # apolloscape | ethucy | all
+PART=${2:-all}
 export OMP_NUM_THREADS=1
 APOLLO=(--data.root "$DATA/apolloscape/prediction_train" --data.predict_file "$DATA/apolloscape/prediction_test/prediction_test.txt")
 if [[ $PART != ethucy ]]; then
-# ApolloScape: every model once (seed 0), then two more seeds of the GRU with and without the plug-in
-causaltraj sweep --configs configs/apolloscape/{cv,gru,gru_causal,cslstm,cslstm_causal,causaltraj_host,causaltraj}.yaml \
-    --seeds 0 --max-time 00:00:05:00 --out runs/sweep/apolloscape -- "${APOLLO[@]}"
-causaltraj sweep --configs configs/apolloscape/{gru,gru_causal}.yaml --seeds 1 2 --max-time 00:00:05:00 \
-    --out runs/sweep/apolloscape -- "${APOLLO[@]}"
+  # train and validate on every 2nd window (overlapping windows carry little new information), test on every window
+  A=(--test-overrides=--data.window_stride=1 --metrics WSADE WSFDE ADEv ADEp ADEb FDEv FDEp FDEb
+     --out runs/sweep/apolloscape)
+  causaltraj sweep --configs configs/apolloscape/cv.yaml "${A[@]}" -- "${APOLLO[@]}"
+  for seeds in 0 "1 2"; do
+    # shellcheck disable=SC2086
+    causaltraj sweep --configs configs/apolloscape/{gru,gru_causal,cslstm,cslstm_causal}.yaml --seeds $seeds "${A[@]}" \
+        -- "${APOLLO[@]}" --data.window_stride 2 --trainer.max_epochs 6
+    # shellcheck disable=SC2086
+    causaltraj sweep --configs configs/apolloscape/{causaltraj_host,causaltraj}.yaml --seeds $seeds "${A[@]}" \
+        -- "${APOLLO[@]}" --data.window_stride 2 --trainer.max_epochs 4
+  done
 fi
 if [[ $PART != apolloscape ]]; then
-# ETH/UCY: train/val on every 3rd window of the other scenes, test on every window of the held-out scene
-causaltraj sweep --configs configs/ethucy/{cv,gru,gru_causal}.yaml --seeds 0 --axis data.scene=eth,hotel,univ,zara1,zara2 \
-    --max-time 00:00:02:00 --test-overrides=--data.window_stride=1 --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 \
-    --out runs/sweep/ethucy -- --data.root "$DATA/ethucy" --data.window_stride 3
+  # train/val on every 3rd window of the other scenes, test on every window of the held-out scene
+  E=(--axis data.scene=eth,hotel,univ,zara1,zara2 --test-overrides=--data.window_stride=1
+     --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 --out runs/sweep/ethucy)
+  causaltraj sweep --configs configs/ethucy/cv.yaml "${E[@]}" -- --data.root "$DATA/ethucy"
+  causaltraj sweep --configs configs/ethucy/{gru,gru_causal,cslstm,cslstm_causal}.yaml --seeds 0 "${E[@]}" \
+      -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 6
+  causaltraj sweep --configs configs/ethucy/{causaltraj_host,causaltraj}.yaml --seeds 0 "${E[@]}" \
+      -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 4
 fi

@@ -84,7 +84,8 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
             # nothing to train (constant velocity): test directly, with the test-only overrides
             tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
             metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule)[0]
-            record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": False, "fit_seconds": 0.0,
+            record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": False,
+                      "commit": _commit(), "fit_seconds": 0.0,
                       "epochs": 0, "best_epoch": None, "best_checkpoint": None,
                       "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}
             _atomic_write(result_file, json.dumps(record, indent=1))
@@ -102,12 +103,24 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
         tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
         metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule, ckpt_path=best)[0]
         record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": resume,
+                  "commit": _commit(),
                   "fit_seconds": round(fit_seconds, 1), "epochs": epochs, "best_epoch": best_epoch,
                   "best_checkpoint": best, "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}
     finally:
         os.chdir(here)
     _atomic_write(result_file, json.dumps(record, indent=1))
     return record
+
+
+def _commit() -> str | None:
+    """The git commit of the code that ran (recorded with each result), if this is a git checkout."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, text=True,
+                              capture_output=True, timeout=10, check=True).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def torch_load_epoch(path: str) -> int | None:
