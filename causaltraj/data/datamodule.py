@@ -179,6 +179,18 @@ class TrajectoryDataModule(pl.LightningDataModule):
             self._generators[stream] = (key, torch.Generator().manual_seed(self.transform_seed + (stream == "eval")))
         return self._generators[stream][1]
 
+    def state_dict(self) -> dict[str, Any]:
+        """The training transforms' random stream, saved in checkpoints so a resumed run continues it."""
+        if "train" not in self._generators:
+            return {}
+        return {"train_transform_generator": self._generators["train"][1].get_state()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        if "train_transform_generator" in state_dict:
+            generator = torch.Generator()
+            generator.set_state(state_dict["train_transform_generator"])
+            self._generators["train"] = (("train",), generator)
+
     def teardown(self, stage: str) -> None:
         self._runs += 1
 

@@ -142,3 +142,26 @@ def test_back_to_back_test_runs_see_the_same_eval_perturbations():
     clean = pl.Trainer(logger=False, enable_progress_bar=False, enable_model_summary=False).test(
         task, datamodule=SyntheticDataModule(num_train=8, num_val=8, num_test=40, batch_size=8), verbose=False)[0]
     assert clean["test/minADE_1"] != first["test/minADE_1"]  # the perturbation is applied
+
+
+def test_the_training_transform_stream_survives_a_checkpoint(batch):
+    def module() -> SyntheticDataModule:
+        dm = SyntheticDataModule(num_train=24, num_val=8, num_test=8, batch_size=24,
+                                 train_transforms=[RandomRotation(30.0)], transform_seed=1)
+        dm.setup("fit")
+
+        class _Trainer:
+            training = True
+
+        dm.trainer = _Trainer()  # type: ignore[assignment]
+        return dm
+
+    first = module()
+    first.on_after_batch_transfer(batch, 0)
+    state = first.state_dict()
+    expected = first.on_after_batch_transfer(batch, 0).future
+    resumed = module()
+    resumed.load_state_dict(state)
+    torch.testing.assert_close(resumed.on_after_batch_transfer(batch, 0).future, expected)
+    # without the state the stream restarts: a different rotation
+    assert not torch.allclose(module().on_after_batch_transfer(batch, 0).future, expected)
