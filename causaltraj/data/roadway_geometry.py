@@ -108,13 +108,23 @@ def align_polylines(polylines: dict[str, np.ndarray], gx: np.ndarray, gy: np.nda
 
     Raises:
         HighwayFormatError: if the fit residual exceeds :data:`MAX_FIT_RESIDUAL_M` (the rows do not
-            match a rigid motion: wrong geometry file or corrupt coordinates).
+            match a rigid motion: corrupt coordinates), or if no aligned lane point lies near the
+            rows (the geometry of another road).
     """
     rot, centres, res = fit_global_to_local(gx, gy, lx, ly)
     if res * FEET > MAX_FIT_RESIDUAL_M:
         raise HighwayFormatError(f"{what}: Global→Local fit residual {res * FEET:.1f} m > {MAX_FIT_RESIDUAL_M} m; "
                                  "the rows' Global and Local coordinates are not related by a rigid motion")
     lines = [resample(((p - centres[0]) @ rot + centres[1]) * FEET, spacing) for p in polylines.values()]
+    # the geometry must describe this road: some aligned point within the rows' extent (+ a margin)
+    lat, lon = lx * FEET, ly * FEET
+    margin = 50.0
+    pts = np.concatenate(lines)
+    near = ((pts[:, 0] >= lat.min() - margin) & (pts[:, 0] <= lat.max() + margin)
+            & (pts[:, 1] >= lon.min() - margin) & (pts[:, 1] <= lon.max() + margin))
+    if not near.any():
+        raise HighwayFormatError(f"{what}: no lane point of the geometry lies within {margin:.0f} m of the "
+                                 "recording's rows; is it the geometry of another road (US-101 vs I-80)?")
     size = max(len(p) for p in lines)
     out = np.zeros((len(lines), size, 2))
     mask = np.zeros((len(lines), size), dtype=bool)

@@ -1,6 +1,7 @@
 # the native CausalTraj model with lane centre lines from the roadway geometry file (map_source:
-# geometry) and the occupancy BEV, on NGSIM US-101 / I-80 (official CSV files, feet, 10 Hz; put them
-# in data/ngsim/).
+# geometry) and the occupancy BEV, on NGSIM US-101 (official CSV files, feet, 10 Hz; put them in
+# data/ngsim/). One geometry file serves one road: for I-80 point --data.files at the I-80 files and
+# --data.geometry at centerlines80.txt (a geometry of another road is an error, never an empty map).
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
 #   causaltraj fit  --config configs/ngsim/causaltraj.yaml

@@ -215,3 +215,10 @@ def test_geometry_block_with_too_few_points(tmp_path):
     path.write_text("CENTERLINES\n1\nCENTERLINE\nlane1\n3\n 1.0 2.0\n 3.0 4.0\nCENTERLINE\n")
     with pytest.raises(HighwayFormatError, match=r"g\.txt:8: expected 'X Y', got 'CENTERLINE'"):
         read_roadway_geometry(path)
+
+
+def test_geometry_of_another_road_is_an_error_not_an_empty_map():
+    rows = _need(SHARED / "peachtree_raw_sample" / "ngsim_first_10000.csv")
+    geometry = _need(SHARED / "roadway_geometry" / "centerlines101.txt")
+    with pytest.raises(HighwayFormatError, match="another road"):
+        read_ngsim_csv(rows, geometry=geometry)
