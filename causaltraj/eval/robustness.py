@@ -2,7 +2,11 @@
 
 For each model (a config, trained here or loaded with ``--ckpts``) and each condition, the test loop
 runs with the condition's transform appended to the datamodule's ``eval_transforms`` (seeded by the
-datamodule's ``transform_seed``, so every model sees the same perturbed inputs):
+datamodule's ``transform_seed``). The draws follow the batch layout: models evaluated with the same
+batch size (and the same padding) see the same perturbed inputs, models with another batch size see
+equally distributed but different draws (constant velocity's configs use 256, the learned models 64):
+compare them as statistics, not sample by sample. Per-sample seeding (a hash of the sample id) would
+remove this and is not done yet.
 
 * ``clean``: the test split as it is;
 * ``noise:A``: :class:`~causaltraj.data.transforms.CurvatureNoise` with α = A (paper: 8, 16),
