@@ -17,6 +17,7 @@ import json
 import platform
 import statistics
 import time
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -28,8 +29,11 @@ def _checkpoint_mb(model: nn.Module) -> float:
     return buffer.tell() / 2**20
 
 
-def _median_ms(fn, repeats: int) -> float:
-    fn()  # warm-up
+def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 1) -> float:
+    """Median wall time of ``fn()`` in milliseconds over ``repeats`` calls, after ``warmup`` calls
+    (allocators, lazy initialisation)."""
+    for _ in range(warmup):
+        fn()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -41,8 +45,8 @@ def _median_ms(fn, repeats: int) -> float:
 def measure(model: nn.Module, single, batch, repeats: int) -> dict[str, float]:
     model.eval()
     with torch.no_grad():
-        latency = _median_ms(lambda: model(single), repeats)
-        batch_ms = _median_ms(lambda: model(batch), max(3, repeats // 5))
+        latency = median_ms(lambda: model(single), repeats)
+        batch_ms = median_ms(lambda: model(batch), max(3, repeats // 5))
     return {
         "params": float(sum(p.numel() for p in model.parameters() if p.requires_grad)),
         "params_total": float(sum(p.numel() for p in model.parameters())),

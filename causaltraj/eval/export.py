@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
 import time
 import warnings
 from collections.abc import Callable
@@ -37,6 +36,7 @@ import torch
 from torch import Tensor, nn
 
 from causaltraj.data.batch import SceneBatch, collate_samples
+from causaltraj.eval.bench import median_ms
 from causaltraj.eval.export_adapter import DYNAMIC_AXES, FlatPredictor, input_names, noise_shape
 from causaltraj.io import atomic_write, checked_read
 
@@ -136,17 +136,6 @@ def within(reference: tuple[Tensor, ...], outputs: list[np.ndarray], atol: float
     return all(bool(torch.allclose(torch.from_numpy(o), r, atol=atol, rtol=rtol)) for r, o in zip(reference, outputs))
 
 
-def median_ms(fn: Callable[[], object], repeats: int) -> float:
-    fn()
-    fn()  # warm-up (allocators, lazy initialisation)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="causaltraj export", description=__doc__.split("\n")[0])
     parser.add_argument("--config", required=True)
@@ -213,8 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         "within_tolerance": ok, "threads": threads}
     if args.repeats > 0:
         with torch.no_grad():
-            torch_ms = median_ms(lambda: flat(*inputs), args.repeats)
-        exported_ms = median_ms(lambda: run(inputs), args.repeats)
+            torch_ms = median_ms(lambda: flat(*inputs), args.repeats, warmup=2)
+        exported_ms = median_ms(lambda: run(inputs), args.repeats, warmup=2)
         result.update(pytorch_ms=round(torch_ms, 3), exported_ms=round(exported_ms, 3),
                       speedup=round(torch_ms / exported_ms, 2))
         print(f"machine: {platform.machine()} {platform.processor() or ''}, {threads} thread(s), batch {size}")
