@@ -85,7 +85,7 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
             tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
             metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule)[0]
             record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": False,
-                      "commit": _commit(), "fit_seconds": 0.0,
+                      "commit": _COMMIT, "fit_seconds": 0.0,
                       "epochs": 0, "best_epoch": None, "best_checkpoint": None,
                       "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}
             _atomic_write(result_file, json.dumps(record, indent=1))
@@ -103,7 +103,7 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
         tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
         metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule, ckpt_path=best)[0]
         record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": resume,
-                  "commit": _commit(),
+                  "commit": _COMMIT,
                   "fit_seconds": round(fit_seconds, 1), "epochs": epochs, "best_epoch": best_epoch,
                   "best_checkpoint": best, "metrics": {k.removeprefix("test/"): float(v) for k, v in metrics.items()}}
     finally:
@@ -121,6 +121,10 @@ def _commit() -> str | None:
                               capture_output=True, timeout=10, check=True).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+#: the commit of the code this process imported (what actually runs), recorded with every result
+_COMMIT = _commit()
 
 
 def torch_load_epoch(path: str) -> int | None:
