@@ -34,4 +34,7 @@ if [[ $PART != apolloscape ]]; then
       -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 6
   causaltraj sweep --configs configs/ethucy/{causaltraj_host,causaltraj}.yaml --seeds 0 "${E[@]}" \
       -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 4
+  # two more seeds for the GRU with and without the plug-in
+  causaltraj sweep --configs configs/ethucy/{gru,gru_causal}.yaml --seeds 1 2 "${E[@]}" \
+      -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 6
 fi
