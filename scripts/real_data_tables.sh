@@ -30,11 +30,12 @@ if [[ $PART != apolloscape ]]; then
   E=(--axis data.scene=eth,hotel,univ,zara1,zara2 --test-overrides=--data.window_stride=1
      --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 --out runs/sweep/ethucy)
   causaltraj sweep --configs configs/ethucy/cv.yaml "${E[@]}" -- --data.root "$DATA/ethucy"
-  causaltraj sweep --configs configs/ethucy/{gru,gru_causal,cslstm,cslstm_causal}.yaml --seeds 0 "${E[@]}" \
-      -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 6
-  causaltraj sweep --configs configs/ethucy/{causaltraj_host,causaltraj}.yaml --seeds 0 "${E[@]}" \
-      -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 4
-  # two more seeds for the GRU with and without the plug-in
-  causaltraj sweep --configs configs/ethucy/{gru,gru_causal}.yaml --seeds 1 2 "${E[@]}" \
-      -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 6
+  for seeds in 0 "1 2"; do
+    # shellcheck disable=SC2086
+    causaltraj sweep --configs configs/ethucy/{gru,gru_causal,cslstm,cslstm_causal}.yaml --seeds $seeds "${E[@]}" \
+        -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 6
+    # shellcheck disable=SC2086
+    causaltraj sweep --configs configs/ethucy/{causaltraj_host,causaltraj}.yaml --seeds $seeds "${E[@]}" \
+        -- --data.root "$DATA/ethucy" --data.window_stride 3 --trainer.max_epochs 4
+  done
 fi
