@@ -1,8 +1,8 @@
 """TrajectoryTask: the LightningModule that trains and evaluates any predictor on any datamodule.
 
 torchgeo-style hooks: :meth:`configure_losses` and :meth:`configure_metrics` are the places that
-per-dataset tasks override. Logged names are ``{stage}/{metric}``: ``train/loss``, ``val/minADE_5``,
-``test/MR_5`` …
+per-dataset tasks override. Logged names are ``{stage}/{metric}``: ``train/loss_step`` (this
+process's batch), ``train/loss_epoch`` (all processes), ``val/minADE_5``, ``test/MR_5`` …
 """
 
 from __future__ import annotations
@@ -126,9 +126,16 @@ class TrajectoryTask(pl.LightningModule):
                 f"{self.current_epoch}, batch {batch_idx}; components "
                 f"{ {k: float(v.detach()) for k, v in terms.items()} }. Lower the learning rate or enable "
                 "gradient clipping (trainer.gradient_clip_val).")
-        self.log_dict({f"train/{k}": v for k, v in terms.items() if k != "loss"}, batch_size=batch.batch_size,
-                      on_step=True, on_epoch=True)
-        self.log("train/loss", loss.detach(), batch_size=batch.batch_size, prog_bar=True, on_step=True, on_epoch=True)
+        values = {k: (loss.detach() if k == "loss" else v) for k, v in terms.items()}
+        # step values are this process's (a progress signal; syncing them would cost an all-reduce
+        # per term and step); epoch values are batch-size-weighted means over all processes, synced
+        # once at the end of the epoch (Lightning syncs `on_step=False` values only in `compute`)
+        self.log_dict({f"train/{k}_step": v for k, v in values.items() if k != "loss"}, batch_size=batch.batch_size,
+                      on_step=True, on_epoch=False)
+        self.log("train/loss_step", values["loss"], batch_size=batch.batch_size, on_step=True, on_epoch=False,
+                 prog_bar=True)
+        self.log_dict({f"train/{k}_epoch": v for k, v in values.items()}, batch_size=batch.batch_size,
+                      on_step=False, on_epoch=True, sync_dist=True)
         return loss
 
     def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:

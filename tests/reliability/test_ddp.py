@@ -1,4 +1,5 @@
-"""Distributed correctness: 2 CPU processes (DDP, gloo) report exactly the single-process metrics.
+"""Distributed correctness: 2 CPU processes (DDP, gloo) report exactly the single-process metrics,
+and the logged training loss of an epoch is the mean over both processes.
 
 The evaluation sets have 37 samples with batch size 8: 37 is odd (the ranks get 19 and 18 samples)
 and not a multiple of 2 × 8, so Lightning's default ``DistributedSampler`` would evaluate 38 samples
@@ -7,6 +8,8 @@ number of batches on both ranks (DDP broadcasts buffers in every forward).
 """
 
 from __future__ import annotations
+
+import json
 
 import pytest
 import torch
@@ -53,10 +56,25 @@ def test_ddp_two_processes_report_the_single_process_metrics(tmp_path):
     config = str(CONFIGS / "gru.yaml")
     fit_dir = tmp_path / "fit"
     # DDP training; after fit, the CLI re-validates the best checkpoint (on both processes)
-    run_cli(fit_dir, "fit", "--config", config, *DATA, *DDP, "--trainer.max_epochs", "2")
+    recorder = json.dumps({"class_path": "tests.reliability.train_loss_recorder.TrainLossRecorder",
+                           "init_args": {"out_dir": str(tmp_path / "train_loss")}})
+    run_cli(fit_dir, "fit", "--config", config, *DATA, *DDP, "--trainer.max_epochs", "2",
+            f"--trainer.callbacks+={recorder}")
     ckpt = fit_dir / "runs" / "synthetic" / "gru" / "checkpoints" / "best.ckpt"
     assert ckpt.is_file()
-    ddp_val = last_with(logged_metrics(fit_dir / "runs"), "val/minADE_5")
+    rows = logged_metrics(fit_dir / "runs")
+    ddp_val = last_with(rows, "val/minADE_5")
+
+    # the logged epoch loss is the mean over both processes' samples, not rank 0's
+    logged = {int(r["epoch"]): r["train/loss_epoch"] for r in rows if "train/loss_epoch" in r}
+    assert sorted(logged) == [0, 1]
+    for epoch, value in logged.items():
+        parts = [json.loads((tmp_path / "train_loss" / f"rank{r}_epoch{epoch}.json").read_text()) for r in (0, 1)]
+        assert sum(p["count"] for p in parts) == 64
+        rank0 = parts[0]["sum"] / parts[0]["count"]
+        overall = sum(p["sum"] for p in parts) / sum(p["count"] for p in parts)
+        assert abs(overall - rank0) > 1e-4  # the check can tell the two apart
+        assert value == pytest.approx(overall, rel=1e-5), epoch
 
     results = {}
     for name, layout in (("ddp", DDP), ("one", ONE)):
