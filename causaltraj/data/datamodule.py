@@ -13,6 +13,7 @@ from torch.utils.data import DataLoader, Dataset
 from torch.utils.data.distributed import DistributedSampler
 
 from causaltraj.data.batch import AGENT_FEATURES, SampleCollator, SceneBatch
+from causaltraj.data.random_source import SampleKeyedRandom
 from causaltraj.data.transforms import BatchTransform
 
 Split = Literal["train", "val", "test", "predict"]
@@ -120,9 +121,13 @@ class TrajectoryDataModule(pl.LightningDataModule):
         train_transforms: batch transforms applied while fitting (augmentation), in order.
         eval_transforms: batch transforms applied in validation, test and predict (test-time
             perturbations of the robustness protocol), in order.
-        transform_seed: seed of the transforms' random generator (one stream for training, one for
-            evaluation, each restarted at the start of every validation/test/predict run so that
-            every evaluation sees the same perturbations).
+        transform_seed: seed of the transforms' random numbers. Training draws from one
+            ``torch.Generator`` stream seeded with it (saved in checkpoints, so a resumed run
+            continues the stream). Evaluation draws are keyed per sample
+            (:class:`~causaltraj.data.random_source.SampleKeyedRandom`, seed
+            ``f"{transform_seed}/eval"``): a sample's perturbation depends on the seed and its id
+            only — the same in every validation epoch and test run, whatever the batch size, loader
+            order or number of DDP processes.
     """
 
     #: metadata every datamodule exposes, so configs and predictors can agree on input sizes
@@ -143,8 +148,7 @@ class TrajectoryDataModule(pl.LightningDataModule):
         self.train_transforms = list(train_transforms or [])
         self.eval_transforms = list(eval_transforms or [])
         self.transform_seed = transform_seed
-        self._generators: dict[str, tuple[tuple, torch.Generator]] = {}
-        self._runs = 0  # trainer runs finished (teardown), so back-to-back test runs restart the eval stream
+        self._train_generator: torch.Generator | None = None
 
     def build_dataset(self, split: Split) -> Dataset:
         raise NotImplementedError
@@ -167,32 +171,26 @@ class TrajectoryDataModule(pl.LightningDataModule):
         for transform in (*self.train_transforms, *self.eval_transforms):
             transform.bind(self.agent_features, self.map_features)
 
-    def _generator(self, stream: str) -> torch.Generator:
-        """The generator of ``stream``; the eval stream restarts whenever a new evaluation run begins
-        (a new trainer run, or a change of trainer function, stage, epoch or global step), so each
-        run sees the same draws."""
-        key: tuple = (stream,)
-        if stream == "eval" and self.trainer is not None:
-            state = self.trainer.state
-            key = (stream, self._runs, state.fn, state.stage, self.trainer.current_epoch, self.trainer.global_step)
-        if self._generators.get(stream, (None,))[0] != key:
-            self._generators[stream] = (key, torch.Generator().manual_seed(self.transform_seed + (stream == "eval")))
-        return self._generators[stream][1]
+    def _generator(self) -> torch.Generator:
+        """The training transforms' stream (created on first use)."""
+        if self._train_generator is None:
+            self._train_generator = torch.Generator().manual_seed(self.transform_seed)
+        return self._train_generator
+
+    def eval_random_source(self, batch: SceneBatch) -> SampleKeyedRandom:
+        """The per-sample random source of an evaluation batch (one substream per transform)."""
+        return SampleKeyedRandom.from_ids(batch.sample_ids, f"{self.transform_seed}/eval")
 
     def state_dict(self) -> dict[str, Any]:
         """The training transforms' random stream, saved in checkpoints so a resumed run continues it."""
-        if "train" not in self._generators:
+        if self._train_generator is None:
             return {}
-        return {"train_transform_generator": self._generators["train"][1].get_state()}
+        return {"train_transform_generator": self._train_generator.get_state()}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         if "train_transform_generator" in state_dict:
-            generator = torch.Generator()
-            generator.set_state(state_dict["train_transform_generator"])
-            self._generators["train"] = (("train",), generator)
-
-    def teardown(self, stage: str) -> None:
-        self._runs += 1
+            self._train_generator = torch.Generator()
+            self._train_generator.set_state(state_dict["train_transform_generator"])
 
     def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
         if not isinstance(batch, SceneBatch):
@@ -201,9 +199,14 @@ class TrajectoryDataModule(pl.LightningDataModule):
         transforms = self.train_transforms if training else self.eval_transforms
         if not transforms:
             return batch
-        generator = self._generator("train" if training else "eval")
-        for transform in transforms:
-            batch = transform(batch, generator)
+        if training:
+            generator = self._generator()
+            for transform in transforms:
+                batch = transform(batch, generator)
+            return batch
+        source = self.eval_random_source(batch)
+        for i, transform in enumerate(transforms):
+            batch = transform(batch, source.substream(i))
         return batch
 
     def _loader(self, split: Split, shuffle: bool) -> DataLoader:

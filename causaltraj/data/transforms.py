@@ -1,11 +1,15 @@
 """Batch transforms: augmentation and test-time perturbations that act on a whole :class:`SceneBatch`.
 
-A transform is a callable ``(batch, generator) -> batch`` that works on every sample of the batch at
+A transform is a callable ``(batch, source) -> batch`` that works on every sample of the batch at
 once (tensor operations, no loop over samples). Datamodules apply them after the batch reaches its
 device (:meth:`causaltraj.data.datamodule.TrajectoryDataModule.on_after_batch_transfer`):
 ``train_transforms`` while fitting, ``eval_transforms`` in validation, test and predict. Every
-transform draws its randomness from the generator it is given, so a seeded datamodule perturbs the
-same samples the same way in every run.
+transform draws its randomness from the source it is given, through
+:func:`~causaltraj.data.random_source.uniform` / :func:`~causaltraj.data.random_source.normal`: a
+seeded ``torch.Generator`` while training (one stream, saved in checkpoints), and
+:class:`~causaltraj.data.random_source.SampleKeyedRandom` in evaluation, so a test-time perturbation
+of a sample depends on its id and the seed only — not on the batch size, the loader order or the
+number of DDP processes.
 
 Which feature columns a transform touches is decided by *name*, from the datamodule's
 ``agent_features`` / ``map_features`` (``x, y, vx, vy, ...``), so one transform serves every dataset:
@@ -33,6 +37,7 @@ from causaltraj.data.batch import (
     SceneBatch,
     agent_features_from_positions,
 )
+from causaltraj.data.random_source import RandomSource, normal, uniform
 
 #: vector-valued feature pairs (first, second component) recognised by name
 VECTOR_PAIRS: tuple[tuple[str, str], ...] = (
@@ -43,7 +48,10 @@ _GRID_ROWS, _GRID_LANES = 13, 3
 
 
 class BatchTransform:
-    """Base class: ``(batch, generator) -> batch``; must not modify the input batch's tensors in place.
+    """Base class: ``(batch, source) -> batch``; must not modify the input batch's tensors in place.
+    Draw random numbers with :func:`~causaltraj.data.random_source.uniform` / ``normal`` from
+    ``source`` with the batch as the first axis and any padded axis (neighbours) second, so that
+    per-sample sources give every sample the same numbers in any batch.
 
     The datamodule calls :meth:`bind` with its feature names before the first batch, so configs give
     only a transform's own parameters (``class_path`` + ``init_args``), never the dataset's columns.
@@ -64,7 +72,7 @@ class BatchTransform:
         self.map_pairs = vector_pairs(map_features)
         return self
 
-    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
+    def __call__(self, batch: SceneBatch, source: RandomSource = None) -> SceneBatch:
         raise NotImplementedError
 
 
@@ -100,11 +108,6 @@ def _mirror_pairs(x: Tensor, pairs: list[tuple[int, int]], flip: Tensor) -> Tens
     return out
 
 
-def _draw(shape: int, generator: torch.Generator | None, device: torch.device) -> Tensor:
-    """Uniform [0, 1) numbers drawn on the CPU generator (so CPU and GPU runs match), then moved."""
-    return torch.rand(shape, generator=generator).to(device)
-
-
 class RandomRotation(BatchTransform):
     """Rotate each scene about the target (the origin) by an angle uniform in ±``max_degrees``.
 
@@ -125,11 +128,11 @@ class RandomRotation(BatchTransform):
         self.max_radians = math.radians(max_degrees)
         self.bev_target_cell = bev_target_cell
 
-    def angles(self, batch: SceneBatch, generator: torch.Generator | None) -> Tensor:
-        return (2 * _draw(batch.batch_size, generator, batch.heading.device) - 1) * self.max_radians
+    def angles(self, batch: SceneBatch, source: RandomSource) -> Tensor:
+        return (2 * uniform((batch.batch_size,), source, batch.heading.device) - 1) * self.max_radians
 
-    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
-        return rotate_batch(batch, self.angles(batch, generator), self.agent_pairs, self.map_pairs,
+    def __call__(self, batch: SceneBatch, source: RandomSource = None) -> SceneBatch:
+        return rotate_batch(batch, self.angles(batch, source), self.agent_pairs, self.map_pairs,
                             self.bev_target_cell)
 
 
@@ -183,8 +186,8 @@ class RandomMirror(BatchTransform):
             raise ValueError(f"RandomMirror: p must be in [0, 1], got {p}")
         self.p = p
 
-    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
-        flip = _draw(batch.batch_size, generator, batch.heading.device) < self.p
+    def __call__(self, batch: SceneBatch, source: RandomSource = None) -> SceneBatch:
+        flip = uniform((batch.batch_size,), source, batch.heading.device) < self.p
         return mirror_batch(batch, flip, self.agent_pairs, self.map_pairs)
 
 
@@ -308,12 +311,12 @@ class CurvatureNoise(BatchTransform):
         self.alpha, self.delta, self.dt = float(alpha), int(delta), dt
         self.rederive_kinematics = rederive_kinematics
 
-    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
+    def __call__(self, batch: SceneBatch, source: RandomSource = None) -> SceneBatch:
         if self.alpha == 0:
             return batch
         feats, mask = _agent_streams(batch)
         sigma = curvature_sigma(feats[..., :2], mask, self.alpha, self.delta)
-        noise = torch.randn(feats.shape[:-1] + (2,), generator=generator).to(feats) * sigma.unsqueeze(-1)
+        noise = normal(feats.shape[:-1] + (2,), source, feats.device).to(feats) * sigma.unsqueeze(-1)
         out = feats.clone()
         out[..., :2] = feats[..., :2] + noise
         index = {name: i for i, name in enumerate(self.agent_features)}
@@ -346,7 +349,7 @@ class DropFrames(BatchTransform):
             raise ValueError(f"DropFrames: fraction must be in [0, 1), got {fraction}")
         self.fraction = float(fraction)
 
-    def __call__(self, batch: SceneBatch, generator: torch.Generator | None = None) -> SceneBatch:
+    def __call__(self, batch: SceneBatch, source: RandomSource = None) -> SceneBatch:
         if self.fraction == 0:
             return batch
         feats, mask = _agent_streams(batch)
@@ -356,7 +359,7 @@ class DropFrames(BatchTransform):
         candidate = mask & (steps != last)
         n_obs = mask.sum(-1, keepdim=True)
         k = torch.minimum(torch.round(self.fraction * n_obs.to(torch.float64)).long(), (n_obs - 1).clamp(min=0))
-        scores = torch.rand(mask.shape, generator=generator).to(mask.device)
+        scores = uniform(mask.shape, source, mask.device)
         scores = torch.where(candidate, scores, torch.full_like(scores, 2.0))  # non-candidates rank last
         rank = scores.argsort(-1).argsort(-1)
         drop = candidate & (rank < k)

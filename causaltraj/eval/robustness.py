@@ -2,11 +2,11 @@
 
 For each model (a config, trained here or loaded with ``--ckpts``) and each condition, the test loop
 runs with the condition's transform appended to the datamodule's ``eval_transforms`` (seeded by the
-datamodule's ``transform_seed``). The draws follow the batch layout: models evaluated with the same
-batch size (and the same padding) see the same perturbed inputs, models with another batch size see
-equally distributed but different draws (constant velocity's configs use 256, the learned models 64):
-compare them as statistics, not sample by sample. Per-sample seeding (a hash of the sample id) would
-remove this and is not done yet.
+datamodule's ``transform_seed``). The draws are keyed by sample id
+(:class:`~causaltraj.data.random_source.SampleKeyedRandom`), so every model sees exactly the same
+perturbed inputs, whatever its batch size or number of processes, and the conditions of one kind
+share their random numbers (α = 16 is α = 8's noise doubled): the differences between cells are the
+models' and the strengths', not sampling noise of the perturbation.
 
 * ``clean``: the test split as it is;
 * ``noise:A``: :class:`~causaltraj.data.transforms.CurvatureNoise` with α = A (paper: 8, 16),
@@ -103,9 +103,6 @@ def run_model(spec: str, conditions: list[str], seed: int, overrides: list[str],
                 cond = parse_condition(r.condition, delta, dt)
                 r.label = cond.label
                 dm.eval_transforms = base + ([cond.transform] if cond.transform is not None else [])
-                # consecutive test runs share the generator key (fn, stage, epoch, step), so the
-                # datamodule would continue the previous run's stream: restart it for each condition
-                getattr(dm, "_generators", {}).pop("eval", None)
                 r.metrics = evaluate_test(cli, ckpt, seed)
             except Exception as exc:  # noqa: BLE001 - one failed condition is one error cell
                 r.error = failure_message(exc)

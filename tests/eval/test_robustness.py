@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from causaltraj.cli import main
+from causaltraj.data.random_source import SampleKeyedRandom
 from causaltraj.data.synthetic_datamodule import SyntheticDataModule
 from causaltraj.data.transforms import CurvatureNoise, DropFrames
 from causaltraj.eval.robustness import parse_condition
@@ -21,21 +22,22 @@ TINY = ["--", *DATA, "--trainer.limit_train_batches", "2", "--trainer.enable_pro
 
 
 def _direct(ckpt: Path, transform) -> tuple[float, float]:
-    """minADE_5 / minFDE_5 over the test split, perturbing batch after batch with the datamodule's
-    eval stream (seed transform_seed + 1), computed here with the functional metrics."""
+    """minADE_5 / minFDE_5 over the test split, computed here with the functional metrics on the whole
+    split as one batch (the CLI run used batches of 16): the per-sample keyed draws
+    (seed ``f"{transform_seed}/eval"``, first transform's substream) must not depend on the layout."""
     task = TrajectoryTask.load_from_checkpoint(str(ckpt), map_location="cpu").eval()
-    dm = SyntheticDataModule(num_train=64, num_val=32, num_test=40, batch_size=16)
+    dm = SyntheticDataModule(num_train=64, num_val=32, num_test=40, batch_size=40)
     dm.setup("test")
-    generator = torch.Generator().manual_seed(dm.transform_seed + 1)
-    ade, fde = [], []
+    batch = next(iter(dm.test_dataloader()))
+    assert batch.batch_size == 40
+    if transform is not None:
+        source = SampleKeyedRandom.from_ids(batch.sample_ids, f"{dm.transform_seed}/eval").substream(0)
+        batch = transform.bind(dm.agent_features, dm.map_features)(batch, source)
     with torch.no_grad():
-        for batch in dm.test_dataloader():
-            if transform is not None:
-                batch = transform.bind(dm.agent_features, dm.map_features)(batch, generator)
-            pred = task.model(batch)
-            ade.append(min_ade(pred.trajectories, batch.future, batch.future_mask, pred.probs, k=5))
-            fde.append(min_fde(pred.trajectories, batch.future, batch.future_mask, pred.probs, k=5))
-    return float(torch.cat(ade).mean()), float(torch.cat(fde).mean())
+        pred = task.model(batch)
+    ade = min_ade(pred.trajectories, batch.future, batch.future_mask, pred.probs, k=5)
+    fde = min_fde(pred.trajectories, batch.future, batch.future_mask, pred.probs, k=5)
+    return float(ade.mean()), float(fde.mean())
 
 
 def test_robustness_table_matches_direct_evaluation(tmp_path, monkeypatch):

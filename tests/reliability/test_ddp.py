@@ -1,5 +1,6 @@
 """Distributed correctness: 2 CPU processes (DDP, gloo) report exactly the single-process metrics,
-and the logged training loss of an epoch is the mean over both processes.
+also under test-time perturbations, and the logged training loss of an epoch is the mean over both
+processes.
 
 The evaluation sets have 37 samples with batch size 8: 37 is odd (the ranks get 19 and 18 samples)
 and not a multiple of 2 × 8, so Lightning's default ``DistributedSampler`` would evaluate 38 samples
@@ -77,9 +78,17 @@ def test_ddp_two_processes_report_the_single_process_metrics(tmp_path):
         assert value == pytest.approx(overall, rel=1e-5), epoch
 
     results = {}
-    for name, layout in (("ddp", DDP), ("one", ONE)):
+    # test-time perturbations are keyed per sample, so they too are the same on any number of processes
+    noise = json.dumps({"class_path": "causaltraj.data.transforms.CurvatureNoise", "init_args": {"alpha": 0.5}})
+    drop = json.dumps({"class_path": "causaltraj.data.transforms.DropFrames", "init_args": {"fraction": 0.4}})
+    perturbed = [f"--data.eval_transforms+={noise}", f"--data.eval_transforms+={drop}"]
+    for name, layout in (("ddp", DDP), ("one", ONE), ("ddp_perturbed", DDP + perturbed), ("one_perturbed", ONE + perturbed)):
         run_cli(tmp_path / name, "test", "--config", config, *DATA, *layout, "--ckpt_path", str(ckpt))
         results[name] = last_with(logged_metrics(tmp_path / name / "runs"), "test/minADE_5")
+    assert results["one_perturbed"]["test/minADE_5"] != results["one"]["test/minADE_5"]  # applied
+    for key, value in results["one_perturbed"].items():
+        if key not in NOT_METRICS:
+            assert results["ddp_perturbed"][key] == pytest.approx(value, rel=RTOL, abs=1e-7), key
     run_cli(tmp_path / "val1", "validate", "--config", config, *DATA, *ONE, "--ckpt_path", str(ckpt))
     one_val = last_with(logged_metrics(tmp_path / "val1" / "runs"), "val/minADE_5")
 
