@@ -3,7 +3,8 @@
 # (leave one scene out). Budgets are fixed epoch counts (early stopping may end a run sooner), so a
 # rerun trains the same models whatever the machine's load. Resumable: rerun the same command after an
 # interruption; finished runs are skipped and an interrupted one continues from its last checkpoint.
-# One thread per run (a 2-core machine); the two parts can run side by side.
+# One thread per run (a 2-core machine); the two parts can run side by side. Each summary.md ends with
+# paired differences (X vs X_causal, native D vs E) over runs with the same seed and scene.
 # Usage: scripts/real_data_tables.sh [SHARED_DATA_DIR [apolloscape|ethucy|all]]   (default ../shared/data all)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +15,7 @@ APOLLO=(--data.root "$DATA/apolloscape/prediction_train" --data.predict_file "$D
 if [[ $PART != ethucy ]]; then
   # train and validate on every 2nd window (overlapping windows carry little new information), test on every window
   A=(--test-overrides=--data.window_stride=1 --metrics WSADE WSFDE ADEv ADEp ADEb FDEv FDEp FDEb
-     --out runs/sweep/apolloscape)
+     --pairs causaltraj_host:causaltraj --out runs/sweep/apolloscape)
   causaltraj sweep --configs configs/apolloscape/cv.yaml "${A[@]}" -- "${APOLLO[@]}"
   for seeds in 0 "1 2"; do
     # shellcheck disable=SC2086
@@ -28,7 +29,7 @@ fi
 if [[ $PART != apolloscape ]]; then
   # train/val on every 3rd window of the other scenes, test on every window of the held-out scene
   E=(--axis data.scene=eth,hotel,univ,zara1,zara2 --test-overrides=--data.window_stride=1
-     --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 --out runs/sweep/ethucy)
+     --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 --pairs causaltraj_host:causaltraj --out runs/sweep/ethucy)
   causaltraj sweep --configs configs/ethucy/cv.yaml "${E[@]}" -- --data.root "$DATA/ethucy"
   for seeds in 0 "1 2"; do
     # shellcheck disable=SC2086

@@ -18,13 +18,21 @@ directory before the run changes into its own folder.
 Output, over every finished run under ``OUT`` (several sweep calls may share one folder):
 ``OUT/results.csv`` (one row per run: config, axis value, seed, every test metric, epochs
 trained, best epoch, fit seconds) and ``OUT/summary.md`` (mean ± sample standard deviation over
-seeds per config and axis value, plus the average over axis values), both written atomically.
+seeds per config and axis value, plus the average over axis values, plus paired differences), both
+written atomically.
+
+Paired differences compare two configs run by run — the same seed and axis value — which removes
+the spread that seeds and scenes share (``X`` against ``X_causal`` automatically, other pairs with
+``--pairs BASE:OTHER``): mean and standard deviation of ``OTHER − BASE``, how many pairs ``OTHER``
+is lower in, and the two-sided sign-test p-value of that count (exact binomial, no distribution
+assumed; with 15 pairs, 12 of 15 gives p = 0.035).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import statistics
@@ -174,6 +182,46 @@ def summarise(records: list[dict], axis_name: str | None, metrics: Sequence[str]
     return "\n".join(lines) + "\n"
 
 
+def sign_test_p(wins: int, n: int) -> float:
+    """Two-sided exact sign test: P(a count at least as far from n/2 as ``wins``) under Binomial(n, ½)."""
+    if n == 0:
+        return 1.0
+    k = min(wins, n - wins)
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n)
+
+
+def paired_differences(records: list[dict], pairs: Sequence[tuple[str, str]], metrics: Sequence[str]) -> str:
+    """Markdown table of ``OTHER − BASE`` over runs with the same seed and axis value (lower is better
+    for every metric tabulated here: displacement errors and miss rates). Empty if no pair has runs."""
+    by_key = {(Path(r["config"]).stem, r.get("axis", ""), r["seed"]): r["metrics"] for r in records}
+    rows = []
+    for base, other in pairs:
+        for m in metrics:
+            matched = [(v[m], by_key[(other, axis, seed)][m]) for (cfg, axis, seed), v in by_key.items()
+                       if cfg == base and m in v and m in by_key.get((other, axis, seed), {})]
+            if len(matched) < 2:
+                continue
+            diffs = [o - b for b, o in matched]
+            untied = [d for d in diffs if d != 0]  # the sign test drops ties
+            wins = sum(d < 0 for d in untied)
+            mean_base = statistics.mean(b for b, _ in matched)
+            rows.append([f"{other} − {base}", m, str(len(diffs)), f"{statistics.mean(diffs):+.3f}",
+                         f"{statistics.stdev(diffs):.3f}", f"{100 * statistics.mean(diffs) / mean_base:+.1f} %",
+                         f"{wins} / {len(untied)}", f"{sign_test_p(wins, len(untied)):.3g}"])
+    if not rows:
+        return ""
+    head = ["pair", "metric", "pairs", "mean difference", "sd", "relative", "OTHER lower in", "sign-test p"]
+    lines = ["", "Paired differences over runs with the same seed and axis value (negative: OTHER is lower):", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
+def default_pairs(records: list[dict]) -> list[tuple[str, str]]:
+    """``(X, X_causal)`` for every config ``X_causal`` whose ``X`` also has runs."""
+    names = {Path(r["config"]).stem for r in records}
+    return [(n[: -len("_causal")], n) for n in sorted(names) if n.endswith("_causal") and n[: -len("_causal")] in names]
+
+
 def main(argv: Sequence[str]) -> int:
     argv = list(argv)
     common: list[str] = []
@@ -188,8 +236,15 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--max-time", default=None, help="Lightning max_time per fit, DD:HH:MM:SS")
     parser.add_argument("--test-overrides", nargs="*", default=[], help="extra overrides for the test run only")
     parser.add_argument("--metrics", nargs="*", default=None, help="test metrics to tabulate (default: all)")
+    parser.add_argument("--pairs", nargs="*", default=[], metavar="BASE:OTHER",
+                        help="config pairs to compare run by run, besides every X / X_causal pair")
     parser.add_argument("--out", default="runs/sweep")
     args = parser.parse_args(argv)
+    pairs: list[tuple[str, str]] = []
+    for spec in args.pairs:
+        if spec.count(":") != 1 or not all(spec.split(":")):
+            parser.error(f"--pairs takes BASE:OTHER config names (file stems), got {spec!r}")
+        pairs.append(tuple(spec.split(":")))  # type: ignore[arg-type]
     axis_name, values = None, [""]
     if args.axis:
         if "=" not in args.axis:
@@ -215,6 +270,8 @@ def main(argv: Sequence[str]) -> int:
     buf = [",".join(keys)] + [",".join(str(row.get(k, "")) for k in keys) for row in rows]
     _atomic_write(out / "results.csv", "\n".join(buf) + "\n")
     summary = summarise(records, axis_name, names)
+    metric_names = list(names) if names else sorted({m for r in records for m in r["metrics"]})
+    summary += paired_differences(records, list(dict.fromkeys(default_pairs(records) + pairs)), metric_names)
     _atomic_write(out / "summary.md", summary)
     print(summary)
     return 0

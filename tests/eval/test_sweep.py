@@ -7,7 +7,9 @@ import json
 import statistics
 from pathlib import Path
 
-from causaltraj.eval.sweep import main, summarise
+import pytest
+
+from causaltraj.eval.sweep import default_pairs, main, paired_differences, sign_test_p, summarise
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
 TINY = ["--data.num_train", "48", "--data.num_val", "16", "--data.num_test", "16", "--trainer.max_epochs", "1",
@@ -62,3 +64,28 @@ def test_test_overrides_apply_to_untrained_models_too(tmp_path):
 
     # the first 8 test scenes instead of 16: a different mean, so the override reached the test run
     assert cv_result(tmp_path / "a") != cv_result(tmp_path / "b", "--test-overrides=--data.num_test=8")
+
+
+def test_sign_test_matches_scipy():
+    stats = pytest.importorskip("scipy.stats", reason="scipy (the highway extra) gives the reference binomial test")
+    for wins, n in [(12, 15), (15, 15), (7, 15), (0, 5), (3, 8), (1, 1)]:
+        assert sign_test_p(wins, n) == pytest.approx(stats.binomtest(wins, n, 0.5).pvalue, rel=1e-12), (wins, n)
+    assert sign_test_p(0, 0) == 1.0
+
+
+def test_paired_differences_match_runs_by_seed_and_axis():
+    def rec(cfg: str, axis: str, seed: int, ade: float) -> dict:
+        return {"config": f"configs/x/{cfg}.yaml", "axis": axis, "seed": seed, "metrics": {"ade": ade}}
+
+    base = {("a", 0): 1.0, ("b", 0): 2.0, ("a", 1): 1.5, ("b", 1): 2.5}
+    other = {("a", 0): 0.8, ("b", 0): 2.1, ("a", 1): 1.5, ("c", 0): 9.0}  # a tie, and an unmatched run
+    recs = [rec("m", a, s, v) for (a, s), v in base.items()] + [rec("m_causal", a, s, v) for (a, s), v in other.items()]
+    assert default_pairs(recs) == [("m", "m_causal")]
+    text = paired_differences(recs, default_pairs(recs), ["ade"])
+    diffs = [-0.2, 0.1, 0.0]  # the three matched pairs
+    row = next(line for line in text.splitlines() if line.startswith("| m_causal − m | ade |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[2] == "3" and cells[3] == f"{statistics.mean(diffs):+.3f}" and cells[4] == f"{statistics.stdev(diffs):.3f}"
+    assert cells[5] == f"{100 * statistics.mean(diffs) / statistics.mean([1.0, 2.0, 1.5]):+.1f} %"
+    assert cells[6] == "1 / 2" and cells[7] == f"{sign_test_p(1, 2):.3g}"  # the tie is dropped
+    assert paired_differences(recs, [("m", "absent")], ["ade"]) == ""
