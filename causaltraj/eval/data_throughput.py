@@ -4,9 +4,12 @@ Measures, in one process and on the same hardware:
 
 1. scene generation (scenes/s) of the synthetic generator;
 2. sample loading + collation (samples/s) through the real DataLoader path;
-3. the baseline: GRU training steps (forward, backward, optimiser) in samples/s;
+3. the test-time perturbations of the robustness protocol (``CurvatureNoise`` α = 1 then
+   ``DropFrames`` 40 %) drawn from one ``torch.Generator`` stream and keyed per sample
+   (:class:`~causaltraj.data.random_source.SampleKeyedRandom`, what the datamodules use), samples/s;
+4. the baseline: GRU training steps (forward, backward, optimiser) in samples/s;
 
-and prints ratios of 1 and 2 against 3. A ratio above 1 means data is produced faster than the model
+and prints ratios of 1–3 against 4. A ratio above 1 means data is produced faster than the model
 consumes it.
 """
 
@@ -19,9 +22,11 @@ import time
 import torch
 
 from causaltraj.baselines import GRUPredictor
-from causaltraj.data.batch import SampleCollator
+from causaltraj.data.batch import AGENT_FEATURES, SampleCollator
+from causaltraj.data.random_source import SampleKeyedRandom
 from causaltraj.data.synthetic import SyntheticConfig, generate_scenes
 from causaltraj.data.synthetic_datamodule import SyntheticTrajectoryDataset
+from causaltraj.data.transforms import CurvatureNoise, DropFrames
 from causaltraj.tasks.losses import TrajectoryLoss
 
 
@@ -48,6 +53,18 @@ def main(argv: list[str] | None = None) -> int:
     loader = torch.utils.data.DataLoader(ds, batch_size=args.batch_size, shuffle=True, collate_fn=SampleCollator(True))
     batches: list = []
     load = _rate(len(ds), lambda: batches.extend(loader))
+    perturb = [CurvatureNoise(alpha=1.0, dt=cfg.dt).bind(AGENT_FEATURES, None), DropFrames(0.4).bind(AGENT_FEATURES, None)]
+
+    def perturb_all(keyed: bool) -> None:
+        generator = torch.Generator().manual_seed(args.seed)
+        for batch in batches:
+            source = SampleKeyedRandom.from_ids(batch.sample_ids, args.seed) if keyed else None
+            for i, transform in enumerate(perturb):
+                batch = transform(batch, source.substream(i) if source is not None else generator)
+
+    perturb_all(True)  # warm-up
+    stream = _rate(len(ds), lambda: perturb_all(False))
+    keyed = _rate(len(ds), lambda: perturb_all(True))
     model, loss_fn = GRUPredictor(), TrajectoryLoss()
     opt = torch.optim.AdamW([*model.parameters(), *loss_fn.parameters()], lr=1e-3)
 
@@ -65,4 +82,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'GRU training step (baseline)':<34}{train_rate:>12.0f}{1.0:>20.2f}")
     print(f"{'scene generation':<34}{gen:>12.0f}{gen / train_rate:>20.2f}")
     print(f"{'loading + collation':<34}{load:>12.0f}{load / train_rate:>20.2f}")
+    print(f"{'perturbations, one stream':<34}{stream:>12.0f}{stream / train_rate:>20.2f}")
+    print(f"{'perturbations, keyed per sample':<34}{keyed:>12.0f}{keyed / train_rate:>20.2f}")
     return 0
