@@ -309,6 +309,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
 
     agent_features = APOLLO_AGENT_FEATURES
     map_features = None
+    dt = DT
 
     def __init__(
         self,

@@ -67,13 +67,14 @@ def _shift_next(x: Tensor, dim: int) -> Tensor:
     return torch.cat([x.narrow(dim, 1, x.shape[dim] - 1), x.narrow(dim, x.shape[dim] - 1, 1)], dim)
 
 
-def agent_features_from_positions(xy: Tensor, mask: Tensor, dt: float) -> Tensor:
+def agent_features_from_positions(xy: Tensor, mask: Tensor, dt: float | Tensor) -> Tensor:
     """Derive :data:`AGENT_FEATURES` from positions.
 
     Args:
         xy: ``... × T × 2`` positions in metres.
         mask: ``... × T`` bool, valid steps.
-        dt: step length in seconds.
+        dt: step length in seconds, a number or a tensor broadcastable to ``... × 1 × 1`` (one per
+            sample).
 
     Returns:
         ``... × T × 6`` features (x, y, vx, vy, ax, ay), 0 at invalid steps. Velocity at t is the

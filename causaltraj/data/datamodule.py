@@ -133,6 +133,8 @@ class TrajectoryDataModule(pl.LightningDataModule):
     #: metadata every datamodule exposes, so configs and predictors can agree on input sizes
     agent_features: tuple[str, ...] = AGENT_FEATURES
     map_features: tuple[str, ...] | None = None
+    #: seconds between observed steps where the dataset fixes it (transforms that derive kinematics use it)
+    dt: float | None = None
 
     def __init__(self, batch_size: int = 64, num_workers: int = 0, pin_memory: bool = False,
                  train_transforms: Sequence[BatchTransform] | None = None,
@@ -169,7 +171,7 @@ class TrajectoryDataModule(pl.LightningDataModule):
             self._dataset(split)
         # feature names are known only now (some datamodules set them from their options)
         for transform in (*self.train_transforms, *self.eval_transforms):
-            transform.bind(self.agent_features, self.map_features)
+            transform.bind(self.agent_features, self.map_features, self.dt)
 
     def _generator(self) -> torch.Generator:
         """The training transforms' stream (created on first use)."""

@@ -177,6 +177,7 @@ class EthUcyDataModule(TrajectoryDataModule):
     """
 
     map_features = None
+    dt = DT
 
     def __init__(self, root: str = "../shared/data/ethucy", scene: str = "eth", history_steps: int = 8,
                  future_steps: int = 12, frame_step: int = 10, window_stride: int = 1,

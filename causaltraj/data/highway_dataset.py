@@ -217,6 +217,7 @@ class HighwayDataModule(TrajectoryDataModule):
 
     agent_features = ("x", "y", "vx", "vy", "ax", "ay")
     map_features = HIGHWAY_MAP_FEATURES
+    dt = DT
     dataset_name = "ngsim"
 
     def __init__(self, files: list[str] | None = None, cache: str | None = None, cache_root: str | None = None,

@@ -92,8 +92,9 @@ class SampleKeyedRandom:
         return mix32(x ^ keys[:, None]).reshape(shape)
 
     def uniform(self, shape: Sequence[int], device: torch.device | str | None = None) -> Tensor:
-        """float32 numbers uniform in (0, 1), ``shape``."""
-        return ((self.bits(shape, device).double() + 0.5) / 2.0 ** 32).float()
+        """float32 numbers uniform in [0, 1) on a grid of 2⁻²⁴ (the top 24 bits, exact in float32, as
+        ``torch.rand``), ``shape``."""
+        return (self.bits(shape, device) >> 8).float() * 2.0 ** -24
 
     def normal(self, shape: Sequence[int], device: torch.device | str | None = None) -> Tensor:
         """float32 standard normal numbers, ``shape`` (Box–Muller on two uniform draws in float64)."""

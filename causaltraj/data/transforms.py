@@ -59,15 +59,19 @@ class BatchTransform:
 
     agent_pairs: list[tuple[int, int]]
     map_pairs: list[tuple[int, int]]
+    step_seconds: float | None
 
     def __init__(self) -> None:
         self.bind(AGENT_FEATURES, None)
 
-    def bind(self, agent_features: Sequence[str], map_features: Sequence[str] | None) -> BatchTransform:
-        """Record which columns are x/y-like vectors; returns ``self``."""
+    def bind(self, agent_features: Sequence[str], map_features: Sequence[str] | None,
+             step_seconds: float | None = None) -> BatchTransform:
+        """Record which columns are x/y-like vectors and the dataset's step length in seconds (``None``:
+        not fixed or unknown); returns ``self``."""
         if tuple(agent_features[:2]) != ("x", "y"):
             raise ValueError(f"{type(self).__name__}: agent features must start with x, y, got {tuple(agent_features)}")
         self.agent_features, self.map_features = tuple(agent_features), map_features and tuple(map_features)
+        self.step_seconds = step_seconds
         self.agent_pairs = vector_pairs(agent_features)
         self.map_pairs = vector_pairs(map_features)
         return self
@@ -263,18 +267,30 @@ def curvature_sigma(xy: Tensor, mask: Tensor, alpha: float, delta: int = 1) -> T
     return alpha * (gamma + 1) * mask.to(xy.dtype)
 
 
-def _estimate_dt(feats: Tensor, mask: Tensor, vel_cols: tuple[int, int]) -> float:
-    """Least-squares step length (s) relating position differences to the velocity columns,
-    ``dt = Σ|Δp|² / Σ Δp·v`` over consecutive valid steps (backward differences, as
-    :func:`~causaltraj.data.batch.agent_features_from_positions` computes them)."""
-    dp = feats[..., 1:, :2] - feats[..., :-1, :2]
-    v = feats[..., 1:, list(vel_cols)]
+def _estimate_dt(feats: Tensor, mask: Tensor, vel_cols: tuple[int, int]) -> Tensor:
+    """Least-squares step length (s) of each sample, relating its position differences to its
+    velocity columns, ``dt_b = Σ|Δp|² / Σ Δp·v`` over the consecutive valid steps of all its agents
+    (backward differences, as :func:`~causaltraj.data.batch.agent_features_from_positions` computes
+    them), so a sample's estimate does not depend on the other samples of its batch. A sample without
+    motion (nothing to fit) takes the estimate of the whole batch.
+
+    Args:
+        feats: ``B × A × T × F`` agent features; mask: ``B × A × T`` bool.
+
+    Returns:
+        ``B`` step lengths (s), float64.
+    """
+    dp = (feats[..., 1:, :2] - feats[..., :-1, :2]).double()
+    v = feats[..., 1:, list(vel_cols)].double()
     ok = (mask[..., 1:] & mask[..., :-1]).unsqueeze(-1)
-    num, den = float((dp * dp * ok).sum()), float((dp * v * ok).sum())
-    if den <= 1e-9 or num <= 0:
+    num = (dp * dp * ok).sum((1, 2, 3))
+    den = (dp * v * ok).sum((1, 2, 3))
+    fitted = (den > 1e-9) & (num > 0)
+    if not bool(fitted.any()):
         raise ValueError("CurvatureNoise: cannot infer dt from the batch (no motion between valid steps); "
-                         "give dt explicitly")
-    return num / den
+                         "give dt explicitly or set the datamodule's dt")
+    pooled = num[fitted].sum() / den[fitted].sum()
+    return torch.where(fitted, num / den.clamp(min=1e-9), pooled)
 
 
 class CurvatureNoise(BatchTransform):
@@ -298,8 +314,9 @@ class CurvatureNoise(BatchTransform):
     Args:
         alpha: noise magnitude α (m); 0 leaves the batch unchanged.
         delta: the step offset δ of the curvature term.
-        dt: step length (s) for the derived velocity/acceleration columns; ``None`` estimates it from
-            each batch (:func:`_estimate_dt`). Unused when the features have no velocity columns.
+        dt: step length (s) for the derived velocity/acceleration columns; ``None`` takes the
+            datamodule's ``dt`` (given to :meth:`bind`), else estimates it per sample
+            (:func:`_estimate_dt`). Unused when the features have no velocity columns.
         rederive_kinematics: recompute ``vx, vy, ax, ay`` from the noisy positions (default) or keep them.
     """
 
@@ -321,7 +338,9 @@ class CurvatureNoise(BatchTransform):
         out[..., :2] = feats[..., :2] + noise
         index = {name: i for i, name in enumerate(self.agent_features)}
         if self.rederive_kinematics and "vx" in index and "vy" in index:
-            dt = self.dt if self.dt is not None else _estimate_dt(feats, mask, (index["vx"], index["vy"]))
+            dt: float | Tensor | None = self.dt if self.dt is not None else self.step_seconds
+            if dt is None:
+                dt = _estimate_dt(feats, mask, (index["vx"], index["vy"])).to(feats)[:, None, None, None]
             derived = agent_features_from_positions(noise, mask, dt)  # x, y, vx, vy, ax, ay of the noise
             for k, name in enumerate(("vx", "vy", "ax", "ay")):
                 if name in index:

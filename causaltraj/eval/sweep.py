@@ -191,8 +191,9 @@ def sign_test_p(wins: int, n: int) -> float:
 
 
 def paired_differences(records: list[dict], pairs: Sequence[tuple[str, str]], metrics: Sequence[str]) -> str:
-    """Markdown table of ``OTHER − BASE`` over runs with the same seed and axis value (lower is better
-    for every metric tabulated here: displacement errors and miss rates). Empty if no pair has runs."""
+    """Markdown table of ``OTHER − BASE`` over runs with the same seed and axis value, for metrics where
+    lower is better (displacement errors, miss rates); ``relative`` is the mean difference over the
+    base's mean ("–" where that mean is 0). Empty if no pair has two matched runs."""
     by_key = {(Path(r["config"]).stem, r.get("axis", ""), r["seed"]): r["metrics"] for r in records}
     rows = []
     for base, other in pairs:
@@ -205,8 +206,9 @@ def paired_differences(records: list[dict], pairs: Sequence[tuple[str, str]], me
             untied = [d for d in diffs if d != 0]  # the sign test drops ties
             wins = sum(d < 0 for d in untied)
             mean_base = statistics.mean(b for b, _ in matched)
+            relative = f"{100 * statistics.mean(diffs) / mean_base:+.1f} %" if mean_base > 0 else "–"
             rows.append([f"{other} − {base}", m, str(len(diffs)), f"{statistics.mean(diffs):+.3f}",
-                         f"{statistics.stdev(diffs):.3f}", f"{100 * statistics.mean(diffs) / mean_base:+.1f} %",
+                         f"{statistics.stdev(diffs):.3f}", relative,
                          f"{wins} / {len(untied)}", f"{sign_test_p(wins, len(untied)):.3g}"])
     if not rows:
         return ""
@@ -270,7 +272,8 @@ def main(argv: Sequence[str]) -> int:
     buf = [",".join(keys)] + [",".join(str(row.get(k, "")) for k in keys) for row in rows]
     _atomic_write(out / "results.csv", "\n".join(buf) + "\n")
     summary = summarise(records, axis_name, names)
-    metric_names = list(names) if names else sorted({m for r in records for m in r["metrics"]})
+    # the test loss (an NLL, can be negative) is a diagnostic, not a lower-is-better error: not paired
+    metric_names = list(names) if names else sorted({m for r in records for m in r["metrics"]} - {"loss"})
     summary += paired_differences(records, list(dict.fromkeys(default_pairs(records) + pairs)), metric_names)
     _atomic_write(out / "summary.md", summary)
     print(summary)

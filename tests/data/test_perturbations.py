@@ -133,3 +133,39 @@ def test_positions_only_noise_keeps_the_kinematics_columns(batch10):
     out = CurvatureNoise(alpha=2.0, dt=0.5, rederive_kinematics=False)(batch10, _gen(5))
     assert torch.equal(out.target_history[..., 2:], batch10.target_history[..., 2:])
     assert not torch.equal(out.target_history[..., :2], batch10.target_history[..., :2])
+
+
+def test_dt_is_estimated_per_sample_independently_of_the_batch(batch10):
+    from causaltraj.data.transforms import _agent_streams, _estimate_dt
+
+    feats, mask = _agent_streams(batch10)
+    est = _estimate_dt(feats, mask, (2, 3))
+    torch.testing.assert_close(est, torch.full_like(est, 0.5), rtol=1e-5, atol=0)  # the synthetic dt
+    # a sample's estimate equals the least-squares fit over its own steps, computed directly
+    b = 5
+    dp = (feats[b, :, 1:, :2] - feats[b, :, :-1, :2]).double()
+    v = feats[b, :, 1:, 2:4].double()
+    ok = (mask[b, :, 1:] & mask[b, :, :-1]).unsqueeze(-1)
+    assert float(est[b]) == pytest.approx(float((dp * dp * ok).sum() / (dp * v * ok).sum()), rel=1e-12)
+    # and does not change when the other samples change (here: scaled velocities elsewhere)
+    scaled = feats.clone()
+    scaled[:b, ..., 2:4] *= 2.0
+    assert float(_estimate_dt(scaled, mask, (2, 3))[b]) == float(est[b])
+    # a sample without motion takes the batch's pooled estimate; a batch without motion is an error
+    still = feats.clone()
+    still[0, ..., :2] = still[0, :, -1:, :2]
+    out = _estimate_dt(still, mask, (2, 3))
+    assert float(out[0]) == pytest.approx(0.5, rel=1e-4)
+    with pytest.raises(ValueError, match="cannot infer dt"):
+        _estimate_dt(torch.zeros_like(feats), mask, (2, 3))
+
+
+def test_curvature_noise_takes_the_datamodule_dt():
+    from causaltraj.data.ethucy import EthUcyDataModule
+    from causaltraj.data.synthetic_datamodule import SyntheticDataModule
+
+    noise = CurvatureNoise(alpha=1.0)
+    dm = SyntheticDataModule(num_train=8, num_val=8, num_test=8, dt=0.25, eval_transforms=[noise])
+    dm.setup("test")
+    assert noise.step_seconds == 0.25 and noise.dt is None
+    assert EthUcyDataModule.dt == 0.4

@@ -3,6 +3,10 @@ property they exist for — a sample's draws do not depend on the batch it is in
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 import torch
 
@@ -32,7 +36,13 @@ def test_mix32_is_lowbias32_on_all_bit_patterns():
 
 def test_keys_are_stable_and_depend_on_seed_and_id():
     a = sample_keys(["s/0", "s/1"], 0)
-    assert torch.equal(a, sample_keys(["s/0", "s/1"], 0))  # no process-dependent hashing
+    # another interpreter with another string-hash seed computes the same keys (no use of ``hash``)
+    code = ("from causaltraj.data.random_source import sample_keys; "
+            "print(sample_keys(['s/0', 's/1'], 0).tolist())")
+    for hash_seed in ("1", "12345"):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                             env={**os.environ, "PYTHONHASHSEED": hash_seed})
+        assert out.stdout.strip() == str(a.tolist())
     assert a[0] != a[1]
     assert not torch.equal(a, sample_keys(["s/0", "s/1"], 1))
 
@@ -40,7 +50,7 @@ def test_keys_are_stable_and_depend_on_seed_and_id():
 def test_uniform_and_normal_have_the_right_distribution():
     src = SampleKeyedRandom.from_ids([f"id{i}" for i in range(400)], seed=3)
     u = src.uniform((400, 50, 10))
-    assert float(u.min()) > 0 and float(u.max()) < 1
+    assert float(u.min()) >= 0 and float(u.max()) < 1
     assert abs(float(u.mean()) - 0.5) < 0.003 and abs(float(u.var()) - 1 / 12) < 0.002
     counts = torch.histc(u, bins=20, min=0, max=1)  # chi-square over 20 bins, 19 dof
     expected = u.numel() / 20
@@ -54,6 +64,15 @@ def test_uniform_and_normal_have_the_right_distribution():
     assert abs(float(torch.corrcoef(torch.stack([flat[:-1].flatten(), flat[1:].flatten()]))[0, 1])) < 0.01
     z2 = src.normal((400, 50, 10))
     assert abs(float(torch.corrcoef(torch.stack([z.flatten(), z2.flatten()]))[0, 1])) < 0.01
+
+
+def test_uniform_stays_below_one_for_the_largest_bits(monkeypatch):
+    src = SampleKeyedRandom.from_ids(["a", "b"], 0)
+    monkeypatch.setattr(src, "bits", lambda shape, device=None: torch.full(tuple(shape), 2 ** 32 - 1))
+    assert float(src.uniform((2, 3)).max()) < 1.0
+    monkeypatch.setattr(src, "bits", lambda shape, device=None: torch.zeros(tuple(shape), dtype=torch.int64))
+    z = src.normal((2, 3))
+    assert torch.isfinite(z).all()  # Box–Muller's log never sees 0
 
 
 def test_a_samples_draws_do_not_depend_on_its_batch():
@@ -89,12 +108,16 @@ def test_transforms_perturb_each_sample_the_same_in_any_batch():
                              eval_transforms=[CurvatureNoise(alpha=1.0, dt=0.5), DropFrames(0.4)], transform_seed=2)
     dm.setup("test")
     whole = dm.on_after_batch_transfer(collate_samples(samples, require_future=True), 0)
-    order = [9, 0, 5, 3]  # fewer samples, so fewer neighbour slots after padding; another order
+    # the samples with the fewest neighbours, in reverse order: fewer neighbour slots after padding
+    counts = [s.neighbour_history.shape[0] for s in samples]
+    order = sorted(range(len(samples)), key=lambda i: (counts[i], i))[:4][::-1]
     part = dm.on_after_batch_transfer(collate_samples([samples[i] for i in order], require_future=True), 0)
+    n = part.neighbour_history.shape[1]
+    assert n < whole.neighbour_history.shape[1]  # the test exercises padding
     torch.testing.assert_close(part.target_history, whole.target_history[order], rtol=0, atol=0)
     torch.testing.assert_close(part.target_history_mask, whole.target_history_mask[order], rtol=0, atol=0)
-    n = part.neighbour_history.shape[1]
     torch.testing.assert_close(part.neighbour_history, whole.neighbour_history[order, :n], rtol=0, atol=0)
+    torch.testing.assert_close(part.neighbour_history_mask, whole.neighbour_history_mask[order, :n], rtol=0, atol=0)
     clean = collate_samples(samples, require_future=True)
     assert not torch.equal(whole.target_history, clean.target_history)  # the perturbation is applied
     # another transform seed perturbs differently

@@ -59,7 +59,9 @@ def test_ddp_two_processes_report_the_single_process_metrics(tmp_path):
     # DDP training; after fit, the CLI re-validates the best checkpoint (on both processes)
     recorder = json.dumps({"class_path": "tests.reliability.train_loss_recorder.TrainLossRecorder",
                            "init_args": {"out_dir": str(tmp_path / "train_loss")}})
-    run_cli(fit_dir, "fit", "--config", config, *DATA, *DDP, "--trainer.max_epochs", "2",
+    # 60 training samples: 30 per process in batches of 8, 8, 8, 6, so a mean of batch means differs
+    # from the batch-size-weighted mean the epoch value must be
+    run_cli(fit_dir, "fit", "--config", config, *DATA, *DDP, "--data.num_train", "60", "--trainer.max_epochs", "2",
             f"--trainer.callbacks+={recorder}")
     ckpt = fit_dir / "runs" / "synthetic" / "gru" / "checkpoints" / "best.ckpt"
     assert ckpt.is_file()
@@ -71,7 +73,7 @@ def test_ddp_two_processes_report_the_single_process_metrics(tmp_path):
     assert sorted(logged) == [0, 1]
     for epoch, value in logged.items():
         parts = [json.loads((tmp_path / "train_loss" / f"rank{r}_epoch{epoch}.json").read_text()) for r in (0, 1)]
-        assert sum(p["count"] for p in parts) == 64
+        assert sum(p["count"] for p in parts) == 60
         rank0 = parts[0]["sum"] / parts[0]["count"]
         overall = sum(p["sum"] for p in parts) / sum(p["count"] for p in parts)
         assert abs(overall - rank0) > 1e-4  # the check can tell the two apart
