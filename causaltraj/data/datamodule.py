@@ -173,10 +173,15 @@ class TrajectoryDataModule(pl.LightningDataModule):
         for transform in (*self.train_transforms, *self.eval_transforms):
             transform.bind(self.agent_features, self.map_features, self.dt)
 
+    def _rank(self) -> int:
+        return int(getattr(self.trainer, "global_rank", 0) or 0) if self.trainer is not None else 0
+
     def _generator(self) -> torch.Generator:
-        """The training transforms' stream (created on first use)."""
+        """The training transforms' stream (created on first use). Each DDP process seeds its own
+        (``transform_seed + 1000003 · rank``; rank 0, and so every single-process run, uses
+        ``transform_seed``), so processes do not draw the same augmentation sequence."""
         if self._train_generator is None:
-            self._train_generator = torch.Generator().manual_seed(self.transform_seed)
+            self._train_generator = torch.Generator().manual_seed(self.transform_seed + 1000003 * self._rank())
         return self._train_generator
 
     def eval_random_source(self, batch: SceneBatch) -> SampleKeyedRandom:
@@ -184,13 +189,15 @@ class TrajectoryDataModule(pl.LightningDataModule):
         return SampleKeyedRandom.from_ids(batch.sample_ids, f"{self.transform_seed}/eval")
 
     def state_dict(self) -> dict[str, Any]:
-        """The training transforms' random stream, saved in checkpoints so a resumed run continues it."""
+        """The training transforms' random stream, saved in checkpoints so a resumed run continues it.
+        Only rank 0's state reaches the checkpoint file: under DDP the other processes restart their
+        own streams on resume (from their rank seeds) instead of copying rank 0's."""
         if self._train_generator is None:
             return {}
         return {"train_transform_generator": self._train_generator.get_state()}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        if "train_transform_generator" in state_dict:
+        if "train_transform_generator" in state_dict and self._rank() == 0:
             self._train_generator = torch.Generator()
             self._train_generator.set_state(state_dict["train_transform_generator"])
 

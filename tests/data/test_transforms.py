@@ -165,3 +165,32 @@ def test_the_training_transform_stream_survives_a_checkpoint(batch):
     torch.testing.assert_close(resumed.on_after_batch_transfer(batch, 0).future, expected)
     # without the state the stream restarts: a different rotation
     assert not torch.allclose(module().on_after_batch_transfer(batch, 0).future, expected)
+
+
+def test_each_ddp_process_draws_its_own_augmentation_stream(batch):
+    def module(rank: int) -> SyntheticDataModule:
+        dm = SyntheticDataModule(num_train=24, num_val=8, num_test=8, batch_size=24,
+                                 train_transforms=[RandomRotation(30.0)], transform_seed=1)
+        dm.setup("fit")
+
+        class _Trainer:
+            training = True
+            global_rank = rank
+
+        dm.trainer = _Trainer()  # type: ignore[assignment]
+        return dm
+
+    rank0, rank1 = module(0), module(1)
+    first0 = rank0.on_after_batch_transfer(batch, 0).heading
+    assert not torch.allclose(rank1.on_after_batch_transfer(batch, 0).heading, first0)
+    # rank 0 is the single-process stream: seeded with transform_seed itself
+    alone = SyntheticDataModule(num_train=24, num_val=8, num_test=8, batch_size=24,
+                                train_transforms=[RandomRotation(30.0)], transform_seed=1)
+    alone.setup("fit")
+    expected = RandomRotation(30.0).bind(alone.agent_features, alone.map_features)(batch, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(first0, expected.heading, rtol=0, atol=0)
+    # a checkpointed state (rank 0's) is restored on rank 0 only; rank 1 keeps its own stream
+    state = rank0.state_dict()
+    resumed1 = module(1)
+    resumed1.load_state_dict(state)
+    assert resumed1.state_dict() == {}  # not copied: the stream starts from rank 1's seed on first use
