@@ -122,8 +122,8 @@ class TrajectoryDataModule(pl.LightningDataModule):
         eval_transforms: batch transforms applied in validation, test and predict (test-time
             perturbations of the robustness protocol), in order.
         transform_seed: seed of the transforms' random numbers. Training draws from one
-            ``torch.Generator`` stream seeded with it (saved in checkpoints, so a resumed run
-            continues the stream). Evaluation draws are keyed per sample
+            ``torch.Generator`` stream per process seeded with it (plus an offset per DDP rank;
+            saved in checkpoints, so a resumed run continues the stream). Evaluation draws are keyed per sample
             (:class:`~causaltraj.data.random_source.SampleKeyedRandom`, seed
             ``f"{transform_seed}/eval"``): a sample's perturbation depends on the seed and its id
             only — the same in every validation epoch and test run, whatever the batch size, loader

@@ -7,7 +7,7 @@ number of DDP processes. :class:`SampleKeyedRandom` makes every draw a function 
 tensor operations (no per-sample generators, no loop over samples), so a sample is perturbed
 identically in any batch, on any rank, on CPU or GPU. The datamodules use it for ``eval_transforms``
 (:meth:`~causaltraj.data.datamodule.TrajectoryDataModule.eval_random_source`); training augmentation
-keeps one seeded ``torch.Generator`` stream per run, saved in checkpoints.
+keeps one seeded ``torch.Generator`` stream per process, saved in checkpoints.
 
 Transforms call :func:`uniform` and :func:`normal`, which accept either source (a plain
 ``torch.Generator`` is convenient when calling a transform by hand).

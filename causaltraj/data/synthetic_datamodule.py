@@ -129,7 +129,11 @@ class SyntheticDataModule(TrajectoryDataModule):
         self.config = SyntheticConfig(history_steps=history_steps, future_steps=future_steps, dt=dt,
                                       with_bev=with_bev, bev_size=bev_size, bev_resolution=bev_resolution)
         self.map_features = MAP_FEATURES if with_map else None
-        self.dt = dt
+
+    @property
+    def dt(self) -> float:  # type: ignore[override]
+        """Seconds between observed steps (the scene generator's)."""
+        return self.config.dt
 
     def split_seed(self, domain: str, split: str) -> int:
         codes = ({"source": 0, "shifted": 1}[domain], {"train": 0, "val": 1, "test": 2}[split])

@@ -6,7 +6,7 @@ device (:meth:`causaltraj.data.datamodule.TrajectoryDataModule.on_after_batch_tr
 ``train_transforms`` while fitting, ``eval_transforms`` in validation, test and predict. Every
 transform draws its randomness from the source it is given, through
 :func:`~causaltraj.data.random_source.uniform` / :func:`~causaltraj.data.random_source.normal`: a
-seeded ``torch.Generator`` while training (one stream, saved in checkpoints), and
+seeded ``torch.Generator`` while training (one stream per process, saved in checkpoints), and
 :class:`~causaltraj.data.random_source.SampleKeyedRandom` in evaluation, so a test-time perturbation
 of a sample depends on its id and the seed only — not on the batch size, the loader order or the
 number of DDP processes.
