@@ -14,7 +14,6 @@ import importlib
 import os
 import sys
 import tempfile
-import zipfile
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,7 +24,7 @@ from lightning.pytorch.cli import LightningCLI, SaveConfigCallback
 from lightning.pytorch.utilities import rank_zero_info
 
 from causaltraj.data.datamodule import TrajectoryDataModule
-from causaltraj.io import AtomicCheckpointIO, RNGStateCheckpoint, checked_read
+from causaltraj.io import AtomicCheckpointIO, RNGStateCheckpoint
 from causaltraj.tasks.trajectory import TrajectoryTask
 
 #: tool subcommands: name → "module:function(argv) -> int"
@@ -91,13 +90,16 @@ def _run_tool(name: str, argv: list[str]) -> int:
 
 
 def _check_ckpt_path(args: list[str]) -> None:
-    """Name a truncated or damaged ``--ckpt_path`` file before LightningCLI's own ``torch.load`` of it
-    fails with PyTorch's anonymous "failed finding central directory" (a checkpoint is a zip archive)."""
+    """Verify and safely load a ``--ckpt_path`` file before LightningCLI's own ``torch.load`` of it, so
+    that a damaged or code-carrying checkpoint is refused with an error naming it
+    (:func:`causaltraj.io.load_checkpoint`), not with PyTorch's anonymous messages."""
+    from causaltraj.io import load_checkpoint
+
     for i, arg in enumerate(args):
         value = arg.split("=", 1)[1] if arg.startswith("--ckpt_path=") else (
             args[i + 1] if arg == "--ckpt_path" and i + 1 < len(args) else None)
         if value and os.path.isfile(value):
-            checked_read(value, lambda p: zipfile.ZipFile(p).close(), "a Lightning checkpoint (zip archive)")
+            load_checkpoint(value, what="the --ckpt_path checkpoint")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

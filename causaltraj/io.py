@@ -14,13 +14,28 @@ Helpers for any module that writes a cache or an output:
   ``torch.load``) and turns its failure on a damaged file into :class:`CorruptFileError` naming the
   file, its size and what it was expected to be.
 
+Checkpoints (every path that reads one — ``--ckpt_path``, ``init_weights``, ``export``, ``viz``,
+``sweep`` — goes through :func:`load_checkpoint`):
+
+* :func:`load_checkpoint` ``(path)`` — verifies the file's integrity (:func:`verify_checkpoint`), then
+  unpickles it with ``torch.load(weights_only=True)``: tensors, containers, plain values and the
+  project's own allow-listed types (:func:`trusted_globals`) only. A file that names any other
+  callable or class raises :class:`UnsafeCheckpointError` naming the file; nothing of it runs.
+* :func:`verify_checkpoint` ``(path)`` — the SHA-256 of the whole file against its sidecar
+  ``<path>.sha256`` (written by :class:`AtomicCheckpointIO` after every checkpoint, in ``sha256sum``
+  format), or, for a checkpoint without one (written elsewhere, or copied without it), the CRC-32
+  that ``torch.save`` stores for every entry of its zip archive. A mismatch raises
+  :class:`CorruptFileError` naming the file and how to recover.
+
 Lightning:
 
 * :class:`AtomicCheckpointIO` — ``Trainer(plugins=[AtomicCheckpointIO()])`` or in YAML
   ``trainer.plugins: [{class_path: causaltraj.io.AtomicCheckpointIO}]``: checkpoints are written
   with :func:`atomic_write` (Lightning's default goes through an fsspec transaction whose temporary
-  file lives in the system temp dir, so the final move can be a non-atomic cross-device copy), and a
-  truncated checkpoint fails to load with an error naming the file.
+  file lives in the system temp dir, so the final move can be a non-atomic cross-device copy), each
+  gets its SHA-256 sidecar, and loading goes through :func:`load_checkpoint` (``weights_only=True``
+  whatever the caller asks: Lightning passes ``None``, which ``torch.load`` treats as ``False`` for
+  its own calls).
 * :class:`RNGStateCheckpoint` — a callback that stores the torch / numpy / Python random states in
   every checkpoint and restores them right before the first training batch after a resume, so a
   run resumed mid-epoch draws the same dropout / diffusion noise as an uninterrupted run.
@@ -31,9 +46,12 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import pickle
 import random
+import re
 import struct
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, TypeVar
@@ -42,6 +60,7 @@ import lightning.pytorch as pl
 import numpy as np
 import torch
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
+from torch import Tensor
 
 T = TypeVar("T")
 
@@ -51,6 +70,11 @@ _HEADER = struct.Struct("<Q32s")  # payload length (bytes), SHA-256 of the paylo
 
 class CorruptFileError(RuntimeError):
     """A file exists but is truncated or damaged; the message names the file and what was expected."""
+
+
+class UnsafeCheckpointError(RuntimeError):
+    """A checkpoint holds a pickled object that loading it would have to *call* (a function or a class
+    outside the allow-list): the load was refused before anything of it ran."""
 
 
 def _default_file_mode() -> int:
@@ -148,6 +172,155 @@ def checked_read(path: str | os.PathLike, load: Callable[[Path], T], what: str) 
                                f"truncated or damaged?): {type(err).__name__}: {err}") from err
 
 
+#: suffix of the SHA-256 sidecar written beside every checkpoint (``sha256sum -c`` reads it)
+HASH_SUFFIX = ".sha256"
+_HASH_CHUNK = 1 << 20  # bytes read at a time when hashing
+
+
+def trusted_globals() -> list[type]:
+    """The project's own types that may appear in a checkpoint, allow-listed for
+    ``torch.load(weights_only=True)``.
+
+    They appear in the hyperparameters of modules built in Python (a datamodule's
+    ``train_transforms`` / ``eval_transforms``); checkpoints written by the CLI hold plain values only.
+    Rebuilding one of these calls its ``__new__`` and fills its ``__dict__``, never user-named code.
+    ``pathlib`` paths are allow-listed too (a common hyperparameter; rebuilding one builds a path).
+    """
+    import pathlib
+
+    from causaltraj.data import transforms  # imported here: causaltraj.data imports this module
+
+    found: list[type] = []
+    pending = [transforms.BatchTransform]
+    while pending:  # every subclass, including user subclasses defined before the first load
+        cls = pending.pop()
+        if cls not in found:
+            found.append(cls)
+            pending.extend(cls.__subclasses__())
+    return [*found, pathlib.Path, pathlib.PosixPath, pathlib.WindowsPath, pathlib.PurePosixPath,
+            pathlib.PureWindowsPath]
+
+
+def _register_trusted_globals() -> None:
+    # process-wide (not the context manager), so that LightningCLI's own weights_only load of the
+    # ``--ckpt_path`` hyperparameters accepts the same types as ours
+    torch.serialization.add_safe_globals(trusted_globals())
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(_HASH_CHUNK), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def hash_sidecar(path: str | os.PathLike) -> Path:
+    """The sidecar of ``path`` (symbolic links resolved: ``last.ckpt`` may link to a top-k file)."""
+    real = Path(path).resolve()
+    return real.with_name(real.name + HASH_SUFFIX)
+
+
+def write_hash_sidecar(path: str | os.PathLike, data: bytes | None = None) -> Path:
+    """Write ``<path>.sha256`` (``"<hex>  <name>\\n"``, the ``sha256sum`` format) atomically; ``data``
+    is the file's content when the caller still has it (saves reading it back)."""
+    path = Path(path)
+    hexdigest = hashlib.sha256(data).hexdigest() if data is not None else _file_sha256(path)
+    return atomic_write_bytes(hash_sidecar(path), f"{hexdigest}  {path.name}\n".encode())
+
+
+#: files verified in this process: (resolved path, size, mtime_ns, inode) — one checkpoint is read by
+#: up to three loaders in one command (the CLI's check, LightningCLI's hyperparameters, the trainer)
+_VERIFIED: set[tuple[str, int, int, int]] = set()
+
+
+def verify_checkpoint(path: str | os.PathLike) -> None:
+    """Check that the checkpoint at ``path`` is the file that was written (cost: one read of the file).
+
+    With a sidecar ``<path>.sha256``: the SHA-256 of the whole file must match it. Without one (a
+    checkpoint not written by :class:`AtomicCheckpointIO`, or copied without its sidecar): every
+    entry of the ``torch.save`` zip archive must match the CRC-32 stored for it.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        CorruptFileError: truncated, not a zip archive, or a hash mismatch; names the file and how
+            to recover.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino)
+    if key in _VERIFIED:
+        return
+    recover = ("restore it from a copy, or use another checkpoint of the run (last.ckpt / best.ckpt), "
+               "or retrain")
+    sidecar = hash_sidecar(path)
+    if sidecar.is_file():
+        fields = sidecar.read_text(errors="replace").split()
+        expected = fields[0] if fields else ""
+        actual = _file_sha256(path)
+        if actual != expected:
+            raise CorruptFileError(
+                f"{path}: damaged checkpoint: its SHA-256 {actual[:16]}… does not match {sidecar.name} "
+                f"({expected[:16]}…, written with the checkpoint; {st.st_size} bytes on disk); {recover}. "
+                f"If you replaced the file on purpose, delete {sidecar}.")
+    else:
+        try:
+            with zipfile.ZipFile(path) as archive:
+                bad = archive.testzip()  # reads every entry and compares it with its stored CRC-32
+        except (zipfile.BadZipFile, OSError, EOFError) as err:
+            raise CorruptFileError(f"{path}: cannot read it as a checkpoint (torch.save zip archive; "
+                                   f"{st.st_size} bytes on disk; truncated or damaged?): {err}; {recover}") from err
+        if bad is not None:
+            raise CorruptFileError(f"{path}: damaged checkpoint: entry {bad!r} does not match its stored "
+                                   f"CRC-32 ({st.st_size} bytes on disk); {recover}")
+    _VERIFIED.add(key)
+
+
+def _refusal(path: Path, what: str, err: pickle.UnpicklingError) -> UnsafeCheckpointError:
+    # torch's own message advises re-running with weights_only=False; replace it, keeping only the
+    # name of the offending global
+    found = re.search(r"Unsupported global: GLOBAL (\S+)", str(err)) or re.search(r"WeightsUnpickler error: ([^\n]+)", str(err))
+    detail = found.group(1) if found else type(err).__name__
+    return UnsafeCheckpointError(
+        f"{path}: refused to load {what}: it holds a pickled object that would have to call {detail}, which "
+        "is not a tensor, a container, a plain value or an allow-listed causaltraj type. Nothing of it was "
+        "run: causaltraj never executes code from a checkpoint. Use a checkpoint from a source you know, or "
+        "retrain; a checkpoint saved by causaltraj's CLI never holds such objects.")
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu",
+                    what: str = "a checkpoint") -> Any:
+    """Verify (:func:`verify_checkpoint`) and load the ``torch.save`` file at ``path`` with
+    ``weights_only=True``: tensors, containers, plain values and :func:`trusted_globals` only.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        CorruptFileError: truncated or damaged (named, with how to recover).
+        UnsafeCheckpointError: the file names a callable or class outside the allow-list (nothing ran).
+    """
+    path = Path(path)
+    verify_checkpoint(path)
+    _register_trusted_globals()
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise _refusal(path, what, err) from None
+    except Exception as err:  # intact archive, unreadable content (e.g. a missing record)
+        raise CorruptFileError(f"{path}: cannot read it as {what} ({path.stat().st_size} bytes on disk): "
+                               f"{type(err).__name__}: {err}") from err
+
+
+def load_state_dict_from(path: str | os.PathLike, what: str = "a Lightning checkpoint") -> dict[str, Tensor]:
+    """The ``state_dict`` of the Lightning checkpoint at ``path`` (:func:`load_checkpoint`, CPU)."""
+    checkpoint = load_checkpoint(path, what=what)
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise CorruptFileError(f"{path}: loaded, but it is not a Lightning checkpoint (no 'state_dict'; "
+                               f"got {type(checkpoint).__name__})")
+    return checkpoint["state_dict"]
+
+
 class AtomicCheckpointIO(TorchCheckpointIO):
     """Lightning checkpoint IO for local paths: atomic writes and loads that name a damaged file.
 
@@ -163,14 +336,21 @@ class AtomicCheckpointIO(TorchCheckpointIO):
             raise TypeError(f"{type(self).__name__} does not support storage_options, got {storage_options!r}")
         buffer = io.BytesIO()
         torch.save(checkpoint, buffer)
-        atomic_write_bytes(path, buffer.getvalue())
+        data = buffer.getvalue()
+        # the old sidecar goes first: a crash between the two writes leaves a checkpoint without a
+        # sidecar (verified by its zip CRC-32s), never a new checkpoint beside the old one's hash
+        Path(str(path) + HASH_SUFFIX).unlink(missing_ok=True)  # not resolved: ``path`` may be a link
+        atomic_write_bytes(path, data)
+        write_hash_sidecar(path, data)
+
+    def remove_checkpoint(self, path: str | os.PathLike) -> None:
+        super().remove_checkpoint(path)
+        Path(str(path) + HASH_SUFFIX).unlink(missing_ok=True)
 
     def load_checkpoint(self, path: str | os.PathLike, map_location: Any | None = lambda storage, loc: storage,
                         weights_only: bool | None = None) -> dict[str, Any]:
-        def load(p: Path) -> dict[str, Any]:
-            return torch.load(p, map_location=map_location, weights_only=bool(weights_only))
-
-        checkpoint = checked_read(path, load, "a Lightning checkpoint (torch.save zip archive)")
+        # weights_only is always True here: a checkpoint never runs code (module docstring)
+        checkpoint = load_checkpoint(path, map_location, "a Lightning checkpoint")
         if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
             raise CorruptFileError(f"{path}: loaded, but it is not a Lightning checkpoint (no 'state_dict'; "
                                    f"got {type(checkpoint).__name__})")

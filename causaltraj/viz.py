@@ -230,7 +230,9 @@ def render(config: str, ckpt: str | None, out: Path, num: int = 8, split: str = 
     cli = _build(config, seed, list(overrides))
     task, dm = cli.model, cli.datamodule
     if ckpt is not None:
-        state = torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"]
+        from causaltraj.io import load_state_dict_from
+
+        state = load_state_dict_from(ckpt)  # verified, weights-only: never runs code
         missing, unexpected = task.load_state_dict(state, strict=False)
         bad = [k for k in missing if not k.startswith(("val_metrics", "test_metrics"))]
         if bad or unexpected:

@@ -152,7 +152,7 @@ def test_cli_checkpoints_are_atomic_and_a_truncated_one_is_named(tmp_path, monke
     assert not list(ckpt_dir.glob("*.tmp*"))  # no temporary file left behind
     import torch
 
-    assert "RNGStateCheckpoint" in torch.load(ckpt_dir / "last.ckpt", weights_only=False)["callbacks"]
+    assert "RNGStateCheckpoint" in torch.load(ckpt_dir / "last.ckpt", weights_only=True)["callbacks"]
     best = ckpt_dir / "best.ckpt"
     best.write_bytes(best.read_bytes()[:-100])
     with pytest.raises(CorruptFileError, match="best.ckpt"):

@@ -38,18 +38,15 @@ from torch import Tensor, nn
 from causaltraj.data.batch import SceneBatch, collate_samples
 from causaltraj.eval.bench import median_ms
 from causaltraj.eval.export_adapter import DYNAMIC_AXES, FlatPredictor, input_names, noise_shape
-from causaltraj.io import atomic_write, checked_read
+from causaltraj.io import atomic_write, load_state_dict_from
 
 FORMATS = ("onnx", "torchscript")
 
 
 def load_task_weights(task: nn.Module, ckpt: str | Path) -> None:
     """Load a Lightning checkpoint's ``state_dict`` into ``task`` (metric states may be absent)."""
-    state = checked_read(ckpt, lambda p: torch.load(p, map_location="cpu", weights_only=False),
-                         "a Lightning checkpoint")
-    if not isinstance(state, dict) or "state_dict" not in state:
-        raise ValueError(f"{ckpt}: not a Lightning checkpoint (no 'state_dict')")
-    missing, unexpected = task.load_state_dict(state["state_dict"], strict=False)
+    state = load_state_dict_from(ckpt)  # verified, weights-only: never runs code
+    missing, unexpected = task.load_state_dict(state, strict=False)
     bad = [k for k in missing if not k.startswith(("val_metrics", "test_metrics"))]
     if bad or unexpected:
         raise ValueError(f"{ckpt} does not fit the config's model: missing {bad[:5]}, unexpected {unexpected[:5]}")

@@ -136,11 +136,13 @@ _COMMIT = _commit()
 
 
 def torch_load_epoch(path: str) -> int | None:
-    import torch
+    """The epoch stored in the checkpoint at ``path``, None without one; a damaged or unsafe file
+    raises (:func:`causaltraj.io.load_checkpoint`) rather than passing as "no epoch"."""
+    from causaltraj.io import load_checkpoint
 
     try:
-        return int(torch.load(path, map_location="cpu", weights_only=False)["epoch"])
-    except (OSError, KeyError, RuntimeError):
+        return int(load_checkpoint(path, what="the sweep's best checkpoint")["epoch"])
+    except (FileNotFoundError, KeyError, TypeError):
         return None
 
 

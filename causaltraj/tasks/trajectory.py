@@ -85,9 +85,12 @@ class TrajectoryTask(pl.LightningModule):
     def _load_weights(self, path: str) -> None:
         import os
 
+        from causaltraj.io import load_state_dict_from
+
         if not os.path.isfile(path):
             raise FileNotFoundError(f"init_weights: no checkpoint at {path!r}")
-        state = torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+        # verified and weights-only: a shared step-1 checkpoint can never run code
+        state = load_state_dict_from(path, "the init_weights checkpoint")
         missing, unexpected = self.load_state_dict(state, strict=False)
         bad = [k for k in missing if not k.startswith(("val_metrics", "test_metrics"))]
         if bad or unexpected:

@@ -68,7 +68,7 @@ def test_nan_in_training_stops_the_run_naming_the_step_and_no_checkpoint_holds_n
     with pytest.raises(NonFiniteLossError, match=rf"{message}.*global step 3"):
         trainer.fit(task, datamodule=dm)
     assert bool(torch.isfinite(task.model.w))  # the optimizer step with the bad gradient was not taken
-    last = torch.load(tmp_path / "ckpts" / "last.ckpt", weights_only=False)
+    last = torch.load(tmp_path / "ckpts" / "last.ckpt", weights_only=True)
     assert last["global_step"] == 3
     assert all(bool(torch.isfinite(v).all()) for v in last["state_dict"].values() if v.is_floating_point())
 

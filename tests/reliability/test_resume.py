@@ -82,7 +82,7 @@ def test_same_seed_gives_identical_metrics(tmp_path, monkeypatch):
 def test_killed_mid_epoch_run_resumes_to_the_uninterrupted_result(tmp_path):
     straight = tmp_path / "straight"
     run_cli(straight, "fit", "--config", CONFIG, "--config", _fragment(straight, RESUMABLE), *SMALL)
-    straight_last = torch.load(straight / "ckpts" / "last.ckpt", weights_only=False)
+    straight_last = torch.load(straight / "ckpts" / "last.ckpt", weights_only=True)
     assert straight_last["global_step"] == 24
 
     killed = tmp_path / "killed"
@@ -99,14 +99,14 @@ def test_killed_mid_epoch_run_resumes_to_the_uninterrupted_result(tmp_path):
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     assert marker.read_text().split() == ["1", "5"]  # killed in epoch 1 after its 6th batch
-    interrupted = torch.load(killed / "ckpts" / "last.ckpt", weights_only=False)
+    interrupted = torch.load(killed / "ckpts" / "last.ckpt", weights_only=True)
     assert interrupted["global_step"] == 12  # mid-epoch: epoch 1, batch 4 of 8
     assert interrupted["loops"]["fit_loop"]["state_dict"]["combined_loader"] == [{"epoch": 1, "batches": 4}]
     assert not list((killed / "ckpts").glob("*.tmp"))
 
     run_cli(killed, "fit", "--config", CONFIG, "--config", _fragment(killed, RESUMABLE), *SMALL,
             "--ckpt_path", "last")
-    resumed_last = torch.load(killed / "ckpts" / "last.ckpt", weights_only=False)
+    resumed_last = torch.load(killed / "ckpts" / "last.ckpt", weights_only=True)
     assert resumed_last["global_step"] == 24
     for key, value in straight_last["state_dict"].items():
         assert torch.equal(resumed_last["state_dict"][key], value), key
@@ -125,7 +125,7 @@ def test_truncated_checkpoint_is_reported_with_its_file_name(tmp_path):
     trainer.save_checkpoint(good)
     assert not list(tmp_path.glob(".good.ckpt.*.tmp"))
     data = good.read_bytes()
-    assert torch.load(good, weights_only=False)["state_dict"].keys() == task.state_dict().keys()
+    assert torch.load(good, weights_only=True)["state_dict"].keys() == task.state_dict().keys()
     for cut in (0, 1, len(data) // 2, len(data) - 1):
         bad = tmp_path / f"cut{cut}.ckpt"
         bad.write_bytes(data[:cut])
