@@ -27,6 +27,16 @@ Checkpoints (every path that reads one — ``--ckpt_path``, ``init_weights``, ``
   that ``torch.save`` stores for every entry of its zip archive. A mismatch raises
   :class:`CorruptFileError` naming the file and how to recover.
 
+Caches (folders of ``.npy`` arrays written under a temporary name and renamed into place):
+
+* :func:`file_checksum` / :func:`verify_file` — a ``{"bytes", "sha256"}`` record per array, kept in
+  the cache's ``meta.json``; on opening, a wrong size (truncated) is reported at once, and the
+  SHA-256 is compared on the first open of that file in the process (later opens of the unchanged
+  file — same size, modification time and inode — trust that check).
+* :func:`temporary_sibling` / :func:`remove_stale_temporaries` — temporary folders named after the
+  host and process that made them, so that the next run deletes those of processes that died
+  (``kill -9`` during preprocessing) and never those of a run still going.
+
 Lightning:
 
 * :class:`AtomicCheckpointIO` — ``Trainer(plugins=[AtomicCheckpointIO()])`` or in YAML
@@ -207,7 +217,8 @@ def _register_trusted_globals() -> None:
     torch.serialization.add_safe_globals(trusted_globals())
 
 
-def _file_sha256(path: Path) -> str:
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of the file at ``path``, read in 1 MiB chunks."""
     digest = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(_HASH_CHUNK), b""):
@@ -225,7 +236,7 @@ def write_hash_sidecar(path: str | os.PathLike, data: bytes | None = None) -> Pa
     """Write ``<path>.sha256`` (``"<hex>  <name>\\n"``, the ``sha256sum`` format) atomically; ``data``
     is the file's content when the caller still has it (saves reading it back)."""
     path = Path(path)
-    hexdigest = hashlib.sha256(data).hexdigest() if data is not None else _file_sha256(path)
+    hexdigest = hashlib.sha256(data).hexdigest() if data is not None else file_sha256(path)
     return atomic_write_bytes(hash_sidecar(path), f"{hexdigest}  {path.name}\n".encode())
 
 
@@ -259,7 +270,7 @@ def verify_checkpoint(path: str | os.PathLike) -> None:
     if sidecar.is_file():
         fields = sidecar.read_text(errors="replace").split()
         expected = fields[0] if fields else ""
-        actual = _file_sha256(path)
+        actual = file_sha256(path)
         if actual != expected:
             raise CorruptFileError(
                 f"{path}: damaged checkpoint: its SHA-256 {actual[:16]}… does not match {sidecar.name} "
@@ -276,6 +287,103 @@ def verify_checkpoint(path: str | os.PathLike) -> None:
             raise CorruptFileError(f"{path}: damaged checkpoint: entry {bad!r} does not match its stored "
                                    f"CRC-32 ({st.st_size} bytes on disk); {recover}")
     _VERIFIED.add(key)
+
+
+def file_checksum(path: str | os.PathLike) -> dict[str, Any]:
+    """``{"bytes": size, "sha256": hex}`` of the file at ``path`` (what :func:`verify_file` checks)."""
+    return {"bytes": Path(path).stat().st_size, "sha256": file_sha256(path)}
+
+
+def verify_file(path: str | os.PathLike, expected: dict[str, Any], what: str, rebuild: str) -> None:
+    """Check the file at ``path`` against its :func:`file_checksum` record ``expected``.
+
+    The size is checked every time (a truncated array is named before numpy's anonymous "mmap length
+    is greater than file size"); the SHA-256 once per process for an unchanged file (the whole file is
+    read: ~0.5–1 s per GB, see docs/scaling.md).
+
+    Raises:
+        FileNotFoundError: no file at ``path`` (the message says how to ``rebuild``).
+        CorruptFileError: truncated, padded or altered; names the file and how to ``rebuild``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing from {what}; {rebuild}")
+    st = path.stat()
+    if st.st_size != int(expected["bytes"]):
+        state = "truncated" if st.st_size < int(expected["bytes"]) else "longer than written"
+        raise CorruptFileError(f"{path}: {state}: {st.st_size} bytes on disk, {expected['bytes']} written "
+                               f"({what}); {rebuild}")
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino)
+    if key in _VERIFIED:
+        return
+    if file_sha256(path) != expected["sha256"]:
+        raise CorruptFileError(f"{path}: altered since it was written: its SHA-256 does not match the one "
+                               f"recorded for it ({what}); {rebuild}")
+    _VERIFIED.add(key)
+
+
+def _host_tag() -> str:
+    import socket
+
+    return re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:32] or "host"
+
+
+#: ``.<target name>.<tmp|old>-<host>-<pid>-<random>``: who made a temporary folder
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<host>[A-Za-z0-9]+)-(?P<pid>\d+)-[A-Za-z0-9_]+$")
+#: names of earlier versions (``.<name>.tmp-<pid>``, ``.<name>.<random>.tmp``), owner unknown
+_LEGACY_TEMPORARY = re.compile(r"^\.(.+)\.((tmp|old)-\d+|[A-Za-z0-9_]{8}\.(tmp|old))$")
+#: a temporary folder of unknown owner is removed once it is this old (seconds)
+LEGACY_TEMPORARY_AGE = 24 * 3600.0
+
+
+def temporary_sibling(target: str | os.PathLike, kind: str = "tmp") -> Path:
+    """Create and return an empty folder beside ``target`` for building it (``kind`` ``"tmp"``) or for
+    moving an old copy aside (``"old"``), named so that :func:`remove_stale_temporaries` knows its owner."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.{kind}-{_host_tag()}-{os.getpid()}-"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def remove_stale_temporaries(parent: str | os.PathLike) -> list[Path]:
+    """Delete the temporary folders in ``parent`` left by processes that died while building a cache
+    (this host's processes that no longer exist; of unknown owner, older than
+    :data:`LEGACY_TEMPORARY_AGE`). Those of live processes and of other hosts are kept. Returns the
+    removed paths."""
+    import shutil
+    import time
+
+    parent = Path(parent)
+    if not parent.is_dir():
+        return []
+    removed = []
+    host = _host_tag()
+    for entry in parent.iterdir():
+        if not entry.name.startswith(".") or not entry.is_dir():
+            continue
+        match = _TEMPORARY.match(entry.name)
+        if match:
+            stale = match["host"] == host and int(match["pid"]) != os.getpid() and not _alive(int(match["pid"]))
+        elif _LEGACY_TEMPORARY.match(entry.name):
+            try:
+                stale = time.time() - entry.stat().st_mtime > LEGACY_TEMPORARY_AGE
+            except OSError:
+                continue
+        else:
+            continue
+        if stale:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
 
 
 def _refusal(path: Path, what: str, err: pickle.UnpicklingError) -> UnsafeCheckpointError:

@@ -4,14 +4,18 @@ Layout of ``<cache_dir>/<version>/<split>-<options key>/`` (:func:`cache_path`):
 field of :mod:`causaltraj.data.nuscenes_extract`, ``<field>.npy`` holds the records' arrays
 concatenated along their first axis, plus ``<field>__offsets.npy`` (R + 1 int64) for the fields whose
 first axis varies per record (agents, map segments, lane edges); fields of fixed shape are stacked
-(R × ...). ``meta.json`` holds the extraction options, version and split. :class:`CacheReader` opens
-the arrays memory-mapped, so a split larger than RAM still loads instantly and DataLoader workers
-share the pages; training never opens the nuScenes tables again.
+(R × ...). ``meta.json`` holds the extraction options, version and split, and the size and SHA-256 of
+every array (``checksums``). :class:`CacheReader` opens the arrays memory-mapped, so a split larger
+than RAM still loads instantly and DataLoader workers share the pages; training never opens the
+nuScenes tables again. Opening checks every array's size (a truncated one is named) and, on the
+first open in a process, its SHA-256 (an altered one is named), each with how to rebuild it.
 
 :func:`build_cache` extracts with a ``multiprocessing`` pool (on Linux the workers are forked from a
 process that has opened the database once; elsewhere each worker opens it), shows a tqdm progress
 bar, prints an estimate of the cache size from the first records before the rest starts, writes into
 a temporary folder beside the target and renames it into place (atomic), and reports samples/s.
+Temporary folders of processes that died while building (``kill -9``) are deleted by the next build
+or open in that folder (:func:`causaltraj.io.remove_stale_temporaries`).
 """
 
 from __future__ import annotations
@@ -21,7 +25,6 @@ import multiprocessing as mp
 import os
 import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from causaltraj.data.nuscenes_extract import ExtractionOptions, NuScenesExtractor
-from causaltraj.io import checked_read
+from causaltraj.io import checked_read, file_checksum, remove_stale_temporaries, temporary_sibling, verify_file
 
 #: record fields whose first axis varies per record
 RAGGED: tuple[str, ...] = ("agents_xy", "agents_yaw", "agents_mask", "agents_type", "map_points", "map_mask",
@@ -68,10 +71,19 @@ class CacheReader:
         meta = self.path / "meta.json"
         if not meta.is_file():
             raise FileNotFoundError(f"nuScenes cache {self.path} does not exist (no {meta.name} in it)")
-        self.meta = json.loads(meta.read_text())
-        self.arrays = {p.stem: checked_read(p, lambda f: np.load(f, mmap_mode="r", allow_pickle=False),
-                                            "a cache array (.npy); rebuild the cache with --overwrite")
-                       for p in sorted(self.path.glob("*.npy"))}
+        remove_stale_temporaries(self.path.parent)
+        rebuild = (f"delete {self.path} and rebuild it: `causaltraj preprocess --dataset nuscenes ... --overwrite` "
+                   "with the same options, or the datamodule with data.build_cache: true")
+        self.meta = checked_read(meta, lambda p: json.loads(p.read_text()), f"the cache's meta.json (JSON); {rebuild}")
+        if "checksums" not in self.meta:
+            raise FileNotFoundError(f"nuScenes cache {self.path} was written without array checksums (by an older "
+                                    f"causaltraj); {rebuild}")
+        self.arrays = {}
+        for file, expected in sorted(self.meta["checksums"].items()):
+            verify_file(self.path / file, expected, f"the nuScenes cache {self.path}", rebuild)
+            self.arrays[Path(file).stem] = checked_read(
+                self.path / file, lambda f: np.load(f, mmap_mode="r", allow_pickle=False),
+                f"a cache array (.npy); {rebuild}")
         missing = [f for f in self.meta.get("fields", []) if f not in self.arrays]
         if missing:
             raise FileNotFoundError(f"nuScenes cache {self.path} lacks {missing}: rebuild it (--overwrite)")
@@ -163,14 +175,16 @@ def build_cache(dataroot: str, version: str, split: str, tokens: Sequence[str], 
     bar.close()
     arrays = pack(records)
     meta = {"version": version, "split": split, "dataroot": str(dataroot), "samples": len(records),
-            "fields": sorted(arrays), "options": options.__dict__}
-    tmp = Path(tempfile.mkdtemp(dir=output.parent, prefix=f".{output.name}.", suffix=".tmp"))
+            "fields": sorted(arrays), "options": options.__dict__, "checksums": {}}
+    remove_stale_temporaries(output.parent)
+    tmp = temporary_sibling(output, "tmp")
     try:
         for key, value in arrays.items():
             np.save(tmp / f"{key}.npy", value, allow_pickle=False)
+            meta["checksums"][f"{key}.npy"] = file_checksum(tmp / f"{key}.npy")  # of the bytes on disk
         (tmp / "meta.json").write_text(json.dumps(meta, default=list, indent=1))
         if output.exists():  # replace an old cache: move it aside first (a folder rename needs no target)
-            old = Path(tempfile.mkdtemp(dir=output.parent, prefix=f".{output.name}.", suffix=".old"))
+            old = temporary_sibling(output, "old")
             os.replace(output, old / "cache")
             shutil.rmtree(old)
         os.replace(tmp, output)
