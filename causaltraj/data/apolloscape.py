@@ -56,6 +56,7 @@ from causaltraj.data.batch import (
 )
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
+from causaltraj.data.plausibility import MAX_SPEED, check_dense_speeds
 from causaltraj.data.text_table import read_table
 from causaltraj.data.transforms import BatchTransform
 
@@ -123,7 +124,11 @@ class ApolloScapeSequence:
     lines: np.ndarray
 
     @classmethod
-    def from_rows(cls, name: str, rows: np.ndarray, lines: np.ndarray, path: str | Path) -> ApolloScapeSequence:
+    def from_rows(cls, name: str, rows: np.ndarray, lines: np.ndarray, path: str | Path,
+                  max_speed: float | None = MAX_SPEED["apolloscape"]) -> ApolloScapeSequence:
+        """Densify validated rows; an object moving faster than ``max_speed`` m/s between two of its
+        observations is an :class:`ApolloScapeFormatError` naming file, line and object
+        (:mod:`causaltraj.data.plausibility`; ``None``: no check)."""
         frames = rows[:, 0].astype(np.int64)
         f0 = int(frames.min())
         n_frames = int(frames.max()) - f0 + 1
@@ -142,18 +147,23 @@ class ApolloScapeSequence:
         attrs[obj, f] = rows[:, [9, 6, 7]]
         present[obj, f] = True
         line_of[obj, f] = lines
+        check_dense_speeds(xy, present, line_of, obj_ids, np.arange(f0, f0 + n_frames), DT, max_speed, path,
+                           ApolloScapeFormatError, "object")
         return cls(name, np.arange(f0, f0 + n_frames), obj_ids, types, xy, attrs, present, line_of)
 
 
-def read_sequence_file(path: str | Path) -> ApolloScapeSequence:
-    """One training-style file = one sequence (frame gaps become unobserved frames)."""
+def read_sequence_file(path: str | Path, max_speed: float | None = MAX_SPEED["apolloscape"]) -> ApolloScapeSequence:
+    """One training-style file = one sequence (frame gaps become unobserved frames); ``max_speed``
+    (m/s): see :meth:`ApolloScapeSequence.from_rows`."""
     rows, lines = read_apolloscape_file(path)
-    return ApolloScapeSequence.from_rows(Path(path).name, rows, lines, path)
+    return ApolloScapeSequence.from_rows(Path(path).name, rows, lines, path, max_speed)
 
 
-def read_prediction_sequences(path: str | Path, history_steps: int = 6) -> list[ApolloScapeSequence]:
+def read_prediction_sequences(path: str | Path, history_steps: int = 6,
+                              max_speed: float | None = MAX_SPEED["apolloscape"]) -> list[ApolloScapeSequence]:
     """Split a prediction (test) file into its independent sequences: every ``history_steps``
-    consecutive distinct frames, in file order. A trailing group with fewer frames is an error."""
+    consecutive distinct frames, in file order. A trailing group with fewer frames is an error;
+    ``max_speed`` as :func:`read_sequence_file` (checked within each sequence)."""
     rows, lines = read_apolloscape_file(path)
     frames, first = np.unique(rows[:, 0].astype(np.int64), return_index=True)
     if len(frames) % history_steps:
@@ -169,7 +179,8 @@ def read_prediction_sequences(path: str | Path, history_steps: int = 6) -> list[
                                      f"{span[g].tolist()}, not {history_steps} consecutive frames")
     order = np.argsort(group, kind="stable")
     bounds = np.searchsorted(group[order], np.arange(len(span) + 1))
-    return [ApolloScapeSequence.from_rows(f"{Path(path).name}#{g}", rows[order[a:b]], lines[order[a:b]], path)
+    return [ApolloScapeSequence.from_rows(f"{Path(path).name}#{g}", rows[order[a:b]], lines[order[a:b]], path,
+                                          max_speed)
             for g, (a, b) in enumerate(itertools.pairwise(bounds))]
 
 
@@ -304,6 +315,9 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         allow_truncated_future: keep windows whose future runs past the end of the file (masked
             steps) — the official rule masks any future frame without ground truth.
         max_neighbours: keep the nearest this-many neighbours per sample (``None``: all observed objects).
+        max_speed: m/s; a file in which an object moves faster between two of its frames is an error
+            naming file, line and object (default 200, :mod:`causaltraj.data.plausibility`; ``None``:
+            no check).
         batch_size, num_workers, pin_memory: loader settings.
     """
 
@@ -324,6 +338,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         window_stride: int = 1,
         allow_truncated_future: bool = True,
         max_neighbours: int | None = None,
+        max_speed: float | None = MAX_SPEED["apolloscape"],
         batch_size: int = 128,
         num_workers: int = 0,
         pin_memory: bool = False,
@@ -346,7 +361,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         self.predict_file = Path(predict_file)
         self.history_steps, self.future_steps = history_steps, future_steps
         self.window_stride, self.allow_truncated_future = window_stride, allow_truncated_future
-        self.max_neighbours = max_neighbours
+        self.max_neighbours, self.max_speed = max_neighbours, max_speed
 
     def split_files(self, split: Split) -> list[Path]:
         if split == "test" and self.test_root is not None:
@@ -372,13 +387,13 @@ class ApolloScapeDataModule(TrajectoryDataModule):
     def build_dataset(self, split: Split) -> ApolloScapeDataset:
         start = time.perf_counter()
         if split == "predict":
-            seqs = read_prediction_sequences(self.predict_file, self.history_steps)
+            seqs = read_prediction_sequences(self.predict_file, self.history_steps, self.max_speed)
             ds = ApolloScapeDataset(seqs, self.history_steps, self.future_steps, with_future=False,
                                     include_others_as_targets=True, max_neighbours=self.max_neighbours)
             what = f"{len(seqs)} sequences of {self.predict_file.name}"
         else:
             files = self.split_files(split)
-            seqs = [read_sequence_file(p) for p in files]
+            seqs = [read_sequence_file(p, self.max_speed) for p in files]
             ds = ApolloScapeDataset(seqs, self.history_steps, self.future_steps, self.window_stride,
                                     allow_truncated_future=self.allow_truncated_future,
                                     max_neighbours=self.max_neighbours)

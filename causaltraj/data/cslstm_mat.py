@@ -25,6 +25,7 @@ import numpy as np
 
 from causaltraj.data.batch import AgentType
 from causaltraj.data.highway import FEET, HighwayFormatError, HighwayRecording
+from causaltraj.data.plausibility import MAX_SPEED
 from causaltraj.data.highway_samples import (
     HighwaySampleConfig,
     HighwaySamples,
@@ -86,8 +87,10 @@ def _h5_cell(f, ref) -> np.ndarray:
 
 
 def read_cslstm_mat(path: str | Path, cfg: HighwaySampleConfig | None = None, layout: str = "cslstm",
-                    rate_hz: int = 10) -> HighwaySamples:
-    """Samples of one CS-LSTM ``.mat`` file (one recording per dataset id), in metres.
+                    rate_hz: int = 10, max_speed: float | None = MAX_SPEED["highway"]) -> HighwaySamples:
+    """Samples of one CS-LSTM ``.mat`` file (one recording per dataset id), in metres; a vehicle
+    faster than ``max_speed`` m/s between two rows of its track is an error
+    (:meth:`HighwayRecording.from_rows`).
 
     The split of every sample is the file's (``TrainSet`` → train, ``ValSet`` → val, ``TestSet`` →
     test; otherwise train).
@@ -127,13 +130,13 @@ def read_cslstm_mat(path: str | Path, cfg: HighwaySampleConfig | None = None, la
         if not 1 <= ds <= len(tracks):
             raise HighwayFormatError(f"{path}: dataset id {ds} has no row in tracks ({len(tracks)} datasets)")
         sel = np.flatnonzero(traj[:, 0] == ds)
-        rec = _recording(path, ds, tracks[ds - 1], traj[sel], cols, rate_hz)
+        rec = _recording(path, ds, tracks[ds - 1], traj[sel], cols, rate_hz, max_speed)
         parts.append(_samples(path, rec, traj, sel, cols, cfg, split_code))
     return concat_samples(parts)
 
 
 def _recording(path: Path, ds: int, cells: list[np.ndarray], rows: np.ndarray, cols: dict[str, int],
-               rate_hz: int) -> HighwayRecording:
+               rate_hz: int, max_speed: float | None) -> HighwayRecording:
     sizes = np.array([c.shape[1] if c.ndim == 2 and c.shape[0] >= 3 else 0 for c in cells])
     vid = np.repeat(np.arange(1, len(cells) + 1), sizes)
     stacked = np.concatenate([c[:3].T for c, n in zip(cells, sizes) if n] or [np.zeros((0, 3))])
@@ -151,7 +154,8 @@ def _recording(path: Path, ds: int, cells: list[np.ndarray], rows: np.ndarray, c
     return HighwayRecording.from_rows(
         f"{path.name}[ds{ds}]", rate_hz, str(path), track=vid, vehicle_id=vid, frame=frame,
         lat=stacked[:, 1] * FEET, lon=stacked[:, 2] * FEET, lane=lane,
-        agent_type=np.full(len(vid), int(AgentType.VEHICLE)), line=np.zeros(len(vid), dtype=np.int64))
+        agent_type=np.full(len(vid), int(AgentType.VEHICLE)), line=np.zeros(len(vid), dtype=np.int64),
+        max_speed=max_speed)
 
 
 def _samples(path: Path, rec: HighwayRecording, traj: np.ndarray, sel: np.ndarray, cols: dict[str, int],

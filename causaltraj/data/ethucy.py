@@ -37,6 +37,7 @@ from causaltraj.data.batch import (
 )
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
+from causaltraj.data.plausibility import MAX_SPEED, check_dense_speeds
 from causaltraj.data.text_table import read_table
 from causaltraj.data.transforms import BatchTransform
 
@@ -63,10 +64,12 @@ class EthUcySequence:
     lines: np.ndarray
 
 
-def read_ethucy_file(path: str | Path, frame_step: int = 10) -> EthUcySequence:
+def read_ethucy_file(path: str | Path, frame_step: int = 10,
+                     max_speed: float | None = MAX_SPEED["ethucy"]) -> EthUcySequence:
     """Read and validate one file. Errors (naming file and line): empty file, missing/extra columns,
     non-numeric or NaN values, non-integer ids, a frame id off the ``frame_step`` grid, a pedestrian
-    twice in one frame."""
+    twice in one frame, a pedestrian moving faster than ``max_speed`` m/s between two of its
+    frames (:mod:`causaltraj.data.plausibility`; ``None``: no check)."""
     rows, lines = read_table(path, COLUMNS, kind="ETH/UCY", error=EthUcyFormatError)
 
     def fail(mask: np.ndarray, msg: str) -> None:
@@ -92,6 +95,8 @@ def read_ethucy_file(path: str | Path, frame_step: int = 10) -> EthUcySequence:
     xy[ped, idx] = rows[:, 2:4]
     present[ped, idx] = True
     line_of[ped, idx] = lines
+    check_dense_speeds(xy, present, line_of, ped_ids, f0 + frame_step * np.arange(n_frames), DT, max_speed, path,
+                       EthUcyFormatError, "pedestrian")
     return EthUcySequence(Path(path).name, f0 + frame_step * np.arange(n_frames), ped_ids, xy, present, line_of)
 
 
@@ -173,6 +178,9 @@ class EthUcyDataModule(TrajectoryDataModule):
         frame_step: raw frame ids between two steps (10 at 2.5 Hz).
         window_stride: start a window at every this-many-th step for train/val/test (1 = all).
         max_neighbours: keep the nearest this-many neighbours per sample (``None``: all).
+        max_speed: m/s; a file in which a pedestrian moves faster between two of its frames is an
+            error naming file, line and pedestrian (default 12, :mod:`causaltraj.data.plausibility`;
+            ``None``: no check).
         batch_size, num_workers, pin_memory: loader settings.
     """
 
@@ -181,7 +189,8 @@ class EthUcyDataModule(TrajectoryDataModule):
 
     def __init__(self, root: str = "../shared/data/ethucy", scene: str = "eth", history_steps: int = 8,
                  future_steps: int = 12, frame_step: int = 10, window_stride: int = 1,
-                 max_neighbours: int | None = None, batch_size: int = 128,
+                 max_neighbours: int | None = None, max_speed: float | None = MAX_SPEED["ethucy"],
+                 batch_size: int = 128,
                  num_workers: int = 0, pin_memory: bool = False,
                  train_transforms: Sequence[BatchTransform] | None = None,
                  eval_transforms: Sequence[BatchTransform] | None = None, transform_seed: int = 0) -> None:
@@ -194,6 +203,7 @@ class EthUcyDataModule(TrajectoryDataModule):
         self.root, self.scene = Path(root), scene
         self.history_steps, self.future_steps = history_steps, future_steps
         self.frame_step, self.window_stride, self.max_neighbours = frame_step, window_stride, max_neighbours
+        self.max_speed = max_speed
 
     def split_files(self, split: Split) -> list[Path]:
         folder = self.root / self.scene / ("test" if split == "predict" else split)
@@ -207,7 +217,7 @@ class EthUcyDataModule(TrajectoryDataModule):
     def build_dataset(self, split: Split) -> EthUcyDataset:
         start = time.perf_counter()
         files = self.split_files(split)
-        seqs = [read_ethucy_file(p, self.frame_step) for p in files]
+        seqs = [read_ethucy_file(p, self.frame_step, self.max_speed) for p in files]
         ds = EthUcyDataset(seqs, self.history_steps, self.future_steps, self.window_stride,
                            with_future=split != "predict", max_neighbours=self.max_neighbours)
         rank_zero_info(f"ethucy {self.scene} {split}: {len(ds)} samples from {len(files)} files in "

@@ -34,6 +34,7 @@ import pandas as pd
 
 from causaltraj.data.batch import AgentType
 from causaltraj.data.highway import HighwayFormatError, HighwayRecording
+from causaltraj.data.plausibility import MAX_SPEED
 
 TRACKS_COLUMNS: tuple[str, ...] = (
     "frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity", "xAcceleration", "yAcceleration",
@@ -102,7 +103,7 @@ def lanes_from_markings(y: np.ndarray, markings: np.ndarray, direction: int) -> 
     return idx if direction == 2 else k + 1 - idx
 
 
-def read_highd(tracks_path: str | Path) -> list[HighwayRecording]:
+def read_highd(tracks_path: str | Path, max_speed: float | None = MAX_SPEED["highway"]) -> list[HighwayRecording]:
     """Read ``XX_tracks.csv`` and its two meta files (same folder, same ``XX``); two recordings
     (``XX[dir1]``, ``XX[dir2]``; a direction without tracks is left out)."""
     tracks_path = Path(tracks_path)
@@ -141,5 +142,5 @@ def read_highd(tracks_path: str | Path) -> list[HighwayRecording]:
             f"{tracks_path.name}[dir{d}]", round(rate), str(tracks_path), track=vid[sel], vehicle_id=vid[sel],
             frame=tracks["frame"].to_numpy(np.int64)[sel], lat=sign * yc[sel], lon=sign * xc[sel],
             lane=lanes_from_markings(yc[sel], markings, d), agent_type=np.full(int(sel.sum()), int(AgentType.VEHICLE)),
-            line=lines[sel]))
+            line=lines[sel], max_speed=max_speed))
     return out

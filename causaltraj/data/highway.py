@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from causaltraj.data.plausibility import MAX_SPEED, check_speeds
+
 #: feet → metres, applied once by the readers of feet-based files
 FEET = 0.3048
 #: the sample rate of every highway protocol (CS-LSTM: 16 history, 25 future steps at 5 Hz)
@@ -88,12 +90,15 @@ class HighwayRecording:
     @classmethod
     def from_rows(cls, name: str, rate_hz: int, source: str, *, track: np.ndarray, vehicle_id: np.ndarray,
                   frame: np.ndarray, lat: np.ndarray, lon: np.ndarray, lane: np.ndarray,
-                  agent_type: np.ndarray, line: np.ndarray) -> HighwayRecording:
+                  agent_type: np.ndarray, line: np.ndarray,
+                  max_speed: float | None = MAX_SPEED["highway"]) -> HighwayRecording:
         """Sort rows by (track, frame) and validate them.
 
         Raises:
-            HighwayFormatError: naming ``source`` and line for a non-finite position, or a track whose
-                frames repeat (a track going back in time: after sorting, two rows share a frame).
+            HighwayFormatError: naming ``source`` and line for a non-finite position, a track whose
+                frames repeat (a track going back in time: after sorting, two rows share a frame), or
+                a vehicle moving faster than ``max_speed`` m/s between two consecutive rows of its
+                track (:mod:`causaltraj.data.plausibility`; ``None``: no check).
         """
         cols = [np.asarray(a) for a in (track, vehicle_id, frame, lat, lon, lane, agent_type, line)]
         n = len(cols[0])
@@ -116,7 +121,10 @@ class HighwayRecording:
                 f"{source}:{int(line[b])}: non-monotonic frames: vehicle {int(vehicle_id[b])} has frame "
                 f"{int(frame[i + 1])} twice (also at line {int(line[a])}); each track needs strictly "
                 "increasing frames")
-        return cls(name=name, rate_hz=int(rate_hz), track=track, vehicle_id=vehicle_id[order].astype(np.int64),
-                   frame=frame, lat=lat[order].astype(np.float64), lon=lon[order].astype(np.float64),
-                   lane=lane[order].astype(np.int64), agent_type=agent_type[order].astype(np.int64),
-                   line=line[order].astype(np.int64), source=source)
+        rec = cls(name=name, rate_hz=int(rate_hz), track=track, vehicle_id=vehicle_id[order].astype(np.int64),
+                  frame=frame, lat=lat[order].astype(np.float64), lon=lon[order].astype(np.float64),
+                  lane=lane[order].astype(np.int64), agent_type=agent_type[order].astype(np.int64),
+                  line=line[order].astype(np.int64), source=source)
+        check_speeds(rec.track, rec.frame / float(rate_hz), np.stack([rec.lat, rec.lon], 1), rec.line,
+                     rec.vehicle_id, max_speed, source, HighwayFormatError, "vehicle", frames=rec.frame)
+        return rec

@@ -41,6 +41,7 @@ from causaltraj.data.highway_samples import (
     concat_samples,
 )
 from causaltraj.data.highway_sources import discover_inputs, samples_from_file
+from causaltraj.data.plausibility import MAX_SPEED
 from causaltraj.data.transforms import BatchTransform
 
 MapSource = Literal["auto", "geometry", "lanes", "none"]
@@ -169,8 +170,10 @@ class HighwayDataset(Dataset):
 
 def build_samples_from_inputs(dataset: str, inputs: Sequence[str | Path], cfg: HighwaySampleConfig,
                               geometry: str | Path | None = None, workers: int = 1, mat_layout: str = "cslstm",
-                              progress: bool = False) -> HighwaySamples:
-    """Samples of every input file, ``workers`` processes in parallel (one file per task)."""
+                              progress: bool = False, units: str | None = None,
+                              max_speed: float | None = MAX_SPEED["highway"]) -> HighwaySamples:
+    """Samples of every input file, ``workers`` processes in parallel (one file per task); ``units``,
+    ``max_speed``: see :func:`~causaltraj.data.highway_sources.samples_from_file`."""
     files = discover_inputs(dataset, inputs)
     bar = None
     if progress:
@@ -180,13 +183,14 @@ def build_samples_from_inputs(dataset: str, inputs: Sequence[str | Path], cfg: H
     parts: list[HighwaySamples] = []
     if workers <= 1 or len(files) == 1:
         for f in files:
-            parts.append(samples_from_file(dataset, f, cfg, geometry, mat_layout))
+            parts.append(samples_from_file(dataset, f, cfg, geometry, mat_layout, units, max_speed))
             if bar is not None:
                 bar.update()
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(files))) as pool:
             for part in pool.map(samples_from_file, [dataset] * len(files), files, [cfg] * len(files),
-                                 [geometry] * len(files), [mat_layout] * len(files)):
+                                 [geometry] * len(files), [mat_layout] * len(files), [units] * len(files),
+                                 [max_speed] * len(files)):
                 parts.append(part)
                 if bar is not None:
                     bar.update()
@@ -212,8 +216,17 @@ class HighwayDataModule(TrajectoryDataModule):
         history_steps, future_steps, min_future_steps, accelerate_ratio: the builder's options
             (:class:`HighwaySampleConfig`).
         mat_layout: "cslstm" or "bat" column layout of ``.mat`` files.
+        units: "m" or "ft", the unit of tidy tables (parquet / tidy CSV) that have no units column —
+            required for them (the official NGSIM formats are feet by definition); ``None`` uses the
+            class's :attr:`default_units`.
+        max_speed: m/s; a vehicle moving faster between two consecutive rows of its track is an error
+            naming file, line and vehicle (default 100, :mod:`causaltraj.data.plausibility`; ``None``:
+            no check).
         workers: processes for the in-process build.
     """
+
+    #: unit of tidy tables without a units column when ``units`` is not given (``None``: must be given)
+    default_units: str | None = None
 
     agent_features = ("x", "y", "vx", "vy", "ax", "ay")
     map_features = HIGHWAY_MAP_FEATURES
@@ -224,6 +237,7 @@ class HighwayDataModule(TrajectoryDataModule):
                  dataset: str | None = None, geometry: str | None = None, map_source: MapSource = "auto",
                  with_bev: bool = False, history_steps: int = 16, future_steps: int = 25,
                  min_future_steps: int = 1, accelerate_ratio: float | None = None, mat_layout: str = "cslstm",
+                 units: str | None = None, max_speed: float | None = MAX_SPEED["highway"],
                  workers: int = 1, batch_size: int = 128, num_workers: int = 0, pin_memory: bool = False,
                  train_transforms: Sequence[BatchTransform] | None = None,
                  eval_transforms: Sequence[BatchTransform] | None = None, transform_seed: int = 0) -> None:
@@ -236,6 +250,8 @@ class HighwayDataModule(TrajectoryDataModule):
         self.dataset = dataset or self.dataset_name
         self.files, self.cache, self.cache_root, self.geometry = files, cache, cache_root, geometry
         self.map_source, self.with_bev, self.mat_layout, self.workers = map_source, with_bev, mat_layout, workers
+        self.units = units if units is not None else self.default_units
+        self.max_speed = max_speed
         if map_source == "none":
             self.map_features = None
         self.cfg = HighwaySampleConfig(history_steps=history_steps, future_steps=future_steps,
@@ -254,7 +270,10 @@ class HighwayDataModule(TrajectoryDataModule):
             what = f"cache {self.cache}"
         else:
             files = discover_inputs(self.dataset, self.files)
-            options = {"geometry": self.geometry, "mat_layout": self.mat_layout}
+            # reader options are part of the cache key: a cache read in other units, or under another
+            # speed bound, is another cache
+            options = {"geometry": self.geometry, "mat_layout": self.mat_layout, "units": self.units,
+                       "max_speed": self.max_speed}
             target = None
             if self.cache_root is not None:
                 target = cache_dir(self.cache_root, self.dataset, cache_key(self.dataset, files, self.cfg, options))
@@ -263,7 +282,8 @@ class HighwayDataModule(TrajectoryDataModule):
                 what = f"cache {target}"
             else:
                 self._samples = build_samples_from_inputs(self.dataset, files, self.cfg, self.geometry,
-                                                          self.workers, self.mat_layout)
+                                                          self.workers, self.mat_layout, units=self.units,
+                                                          max_speed=self.max_speed)
                 what = f"{len(files)} file(s)"
                 if target is not None:
                     write_cache(self._samples, target, {"dataset": self.dataset, "config": self.cfg.to_dict(),
@@ -299,6 +319,8 @@ class NgsimI80DataModule(HighwayDataModule):
     """The real I-80 subset in ``../shared/data`` (EMD-reconstructed car following, metres, 10 Hz,
     lanes 1–3) as a tidy parquet table (``data.files``). It has no Global coordinates, hence no
     roadway geometry: its configs are map-less (``map_source: none``). Split: CS-LSTM's vehicle-id
-    rule. A class of its own so that tests can tell real-data configs from fixture-backed ones."""
+    rule. A class of its own so that tests can tell real-data configs from fixture-backed ones.
+    Its table has no units column; it is in metres (the source says so), hence ``default_units``."""
 
     dataset_name = "ngsim"
+    default_units = "m"

@@ -27,6 +27,11 @@ from causaltraj.data.highway_cache import (
 from causaltraj.data.highway_dataset import build_samples_from_inputs
 from causaltraj.data.highway_samples import SPLITS, HighwaySampleConfig
 from causaltraj.data.highway_sources import DATASETS, discover_inputs
+from causaltraj.data.plausibility import MAX_SPEED
+
+
+def _speed(text: str) -> float | None:
+    return None if text.lower() == "none" else float(text)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -43,6 +48,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--accelerate-ratio", type=float, default=None,
                    help="third longitudinal class above this speed ratio (BAT/HLTP: 1.25)")
     p.add_argument("--mat-layout", choices=("cslstm", "bat"), default="cslstm")
+    p.add_argument("--units", choices=("m", "ft"), default=None,
+                   help="unit of tidy tables (parquet / tidy CSV) without a units column; required for them")
+    p.add_argument("--max-speed", type=_speed, default=MAX_SPEED["highway"],
+                   help="m/s: a vehicle moving faster between two rows of its track is an error naming the "
+                        "file and line ('none': no check; default %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--force", action="store_true", help="rebuild even if the cache exists")
     return p
@@ -54,7 +64,8 @@ def main(argv: Sequence[str]) -> int:
                               min_future_steps=args.min_future_steps, accelerate_ratio=args.accelerate_ratio)
     try:
         files = discover_inputs(args.dataset, args.input)
-        options = {"geometry": args.geometry, "mat_layout": args.mat_layout}
+        options = {"geometry": args.geometry, "mat_layout": args.mat_layout, "units": args.units,
+                   "max_speed": args.max_speed}  # as the datamodule's, so both find the same cache
         target = cache_dir(args.output, args.dataset, cache_key(args.dataset, files, cfg, options))
         if (target / "meta.json").is_file() and not args.force:
             samples, _ = read_cache(target)
@@ -63,7 +74,8 @@ def main(argv: Sequence[str]) -> int:
             return 0
         start = time.perf_counter()
         samples = build_samples_from_inputs(args.dataset, files, cfg, args.geometry, args.workers, args.mat_layout,
-                                            progress=not args.no_progress)
+                                            progress=not args.no_progress, units=args.units,
+                                            max_speed=args.max_speed)
         built = time.perf_counter() - start
         write_cache(samples, target, {"dataset": args.dataset, "config": cfg.to_dict(), "options": options,
                                       "inputs": [str(f) for f in files]})

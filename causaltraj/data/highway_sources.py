@@ -28,6 +28,7 @@ from causaltraj.data.highway_samples import (
     concat_samples,
 )
 from causaltraj.data.ngsim import read_ngsim
+from causaltraj.data.plausibility import MAX_SPEED
 
 DATASETS: tuple[str, ...] = ("ngsim", "highd", "mocad")
 PATTERNS: dict[str, tuple[str, ...]] = {
@@ -57,12 +58,16 @@ def discover_inputs(dataset: str, inputs: Sequence[str | Path]) -> list[Path]:
 
 
 def samples_from_file(dataset: str, path: str | Path, cfg: HighwaySampleConfig,
-                      geometry: str | Path | None = None, mat_layout: str = "cslstm") -> HighwaySamples:
-    """Read one input file and build its samples (one or more recordings)."""
+                      geometry: str | Path | None = None, mat_layout: str = "cslstm", units: str | None = None,
+                      max_speed: float | None = MAX_SPEED["highway"]) -> HighwaySamples:
+    """Read one input file and build its samples (one or more recordings). ``units``: of tidy tables
+    without a units column ("m" / "ft"); ``max_speed``: m/s bound of every reader
+    (:mod:`causaltraj.data.plausibility`)."""
     path = Path(path)
-    if path.suffix == ".mat":
-        return read_cslstm_mat(path, cfg, layout=mat_layout)  # the same layout for every dataset
+    if path.suffix == ".mat":  # the same layout for every dataset
+        return read_cslstm_mat(path, cfg, layout=mat_layout, max_speed=max_speed)
     if dataset == "mocad":
         raise ValueError(f"{path}: MoCAD is read from CS-LSTM-layout .mat files only")
-    recs = read_highd(path) if dataset == "highd" else read_ngsim(path, geometry=geometry)
+    recs = (read_highd(path, max_speed=max_speed) if dataset == "highd"
+            else read_ngsim(path, geometry=geometry, units=units, max_speed=max_speed))
     return concat_samples([build_samples(rec, cfg) for rec in recs])

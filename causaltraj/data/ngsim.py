@@ -31,6 +31,7 @@ import pandas as pd
 
 from causaltraj.data.batch import AgentType
 from causaltraj.data.highway import FEET, HighwayFormatError, HighwayRecording
+from causaltraj.data.plausibility import MAX_SPEED
 from causaltraj.data.roadway_geometry import align_polylines, read_roadway_geometry
 from causaltraj.data.text_table import read_table
 
@@ -60,8 +61,8 @@ def _header(path: Path) -> list[str]:
         return next(csv.reader(fh), [])
 
 
-def read_ngsim_csv(path: str | Path, max_lane: int | None = None,
-                   geometry: str | Path | None = None) -> list[HighwayRecording]:
+def read_ngsim_csv(path: str | Path, max_lane: int | None = None, geometry: str | Path | None = None,
+                   max_speed: float | None = MAX_SPEED["highway"]) -> list[HighwayRecording]:
     """Read one official NGSIM CSV into one recording per ``Location`` (feet → metres).
 
     Args:
@@ -69,10 +70,11 @@ def read_ngsim_csv(path: str | Path, max_lane: int | None = None,
         max_lane: merge lanes above this into it (``None``: by Location, 6 on US-101, else none).
         geometry: an NGSIM roadway geometry file (centre lines in Global_X/Global_Y feet) to attach as
             lane polylines; needs the Global_X/Global_Y columns to align it with Local_X/Local_Y.
+        max_speed: m/s between consecutive rows of a track (:meth:`HighwayRecording.from_rows`).
 
     Raises:
         HighwayFormatError: naming the file and line, for a missing column, a truncated row, a value that
-            is not a number or is NaN, or a track with a repeated frame.
+            is not a number or is NaN, a track with a repeated frame, or an impossible speed.
     """
     path = Path(path)
     if not path.is_file():
@@ -126,7 +128,7 @@ def read_ngsim_csv(path: str | Path, max_lane: int | None = None,
         v = {k: a[sel] for k, a in values.items()}
         lane_cap = max_lane if max_lane is not None else MAX_LANE.get(str(loc).lower())
         name = path.name if len(groups) == 1 else f"{path.name}[{loc}@{per}]"
-        rec = _recording(name, path, v, lines[sel], lane_cap)
+        rec = _recording(name, path, v, lines[sel], lane_cap, max_speed)
         if geometry is not None:
             if "Global_X" not in v:
                 raise HighwayFormatError(f"{path}: geometry given but the file has no Global_X/Global_Y columns")
@@ -137,15 +139,16 @@ def read_ngsim_csv(path: str | Path, max_lane: int | None = None,
     return recordings
 
 
-def read_ngsim_txt(path: str | Path, max_lane: int | None = None) -> HighwayRecording:
+def read_ngsim_txt(path: str | Path, max_lane: int | None = None,
+                   max_speed: float | None = MAX_SPEED["highway"]) -> HighwayRecording:
     """Read the older whitespace-separated ``trajectories-*.txt`` (18 columns, feet)."""
     rows, lines = read_table(path, TXT_COLUMNS, kind="NGSIM trajectories", error=HighwayFormatError)
     values = {c: rows[:, i] for i, c in enumerate(TXT_COLUMNS)}
-    return _recording(Path(path).name, Path(path), values, lines, max_lane)
+    return _recording(Path(path).name, Path(path), values, lines, max_lane, max_speed)
 
 
 def _recording(name: str, path: Path, v: dict[str, np.ndarray], lines: np.ndarray,
-               max_lane: int | None) -> HighwayRecording:
+               max_lane: int | None, max_speed: float | None) -> HighwayRecording:
     for c in ("Vehicle_ID", "Frame_ID", "Total_Frames", "Lane_ID"):
         frac = v[c] != np.round(v[c])
         if frac.any():
@@ -159,13 +162,47 @@ def _recording(name: str, path: Path, v: dict[str, np.ndarray], lines: np.ndarra
     return HighwayRecording.from_rows(
         name, RATE_HZ, str(path), track=track.reshape(-1), vehicle_id=vid, frame=v["Frame_ID"].astype(np.int64),
         lat=v["Local_X"] * FEET, lon=v["Local_Y"] * FEET, lane=lane,
-        agent_type=np.full(len(vid), int(AgentType.VEHICLE)), line=lines)
+        agent_type=np.full(len(vid), int(AgentType.VEHICLE)), line=lines, max_speed=max_speed)
 
 
-def read_tidy_table(path: str | Path, rate_hz: int = RATE_HZ, units: str = "m") -> HighwayRecording:
+#: names of a tidy table's optional units column, and the values it may hold
+UNITS_COLUMNS: tuple[str, ...] = ("units", "unit")
+UNIT_NAMES: dict[str, str] = {"m": "m", "metre": "m", "metres": "m", "meter": "m", "meters": "m",
+                              "ft": "ft", "foot": "ft", "feet": "ft"}
+
+
+def _table_units(path: Path, df: pd.DataFrame, units: str | None) -> str:
+    """The unit of a tidy table's positions: its units column, else ``units``; never a guess (a
+    table in feet read as metres scales every error by 3.28)."""
+    if units is not None and units not in ("m", "ft"):
+        raise ValueError(f"{path}: units must be 'm' or 'ft', got {units!r}")
+    column = next((c for c in UNITS_COLUMNS if c in df.columns), None)
+    if column is None:
+        if units is None:
+            raise HighwayFormatError(
+                f"{path}: the table has no units column ({' / '.join(UNITS_COLUMNS)}), so the unit of local_x / "
+                "local_y must be given: units='m' or units='ft' (data.units in a config, --units for "
+                "`causaltraj preprocess`)")
+        return units
+    found = sorted({str(v).strip().lower() for v in df[column].unique()})
+    if len(found) != 1 or found[0] not in UNIT_NAMES:
+        raise HighwayFormatError(f"{path}: column {column!r} must hold one unit of {sorted(UNIT_NAMES)}, got {found}")
+    declared = UNIT_NAMES[found[0]]
+    if units is not None and units != declared:
+        raise HighwayFormatError(f"{path}: units={units!r} was given but the table's {column!r} column says "
+                                 f"{found[0]!r}")
+    return declared
+
+
+def read_tidy_table(path: str | Path, rate_hz: int = RATE_HZ, units: str | None = None,
+                    max_speed: float | None = MAX_SPEED["highway"]) -> HighwayRecording:
     """Read a tidy table (``.parquet`` or ``.csv``) of vehicle id, frame, local x/y, lane (column names
-    in :data:`TIDY_COLUMNS`), in metres (``units="ft"`` converts). Each vehicle id is one track.
-    Rows with no lane are an error; duplicate (vehicle, frame) rows are an error."""
+    in :data:`TIDY_COLUMNS`). Each vehicle id is one track. Rows with no lane are an error; duplicate
+    (vehicle, frame) rows are an error; so is a vehicle faster than ``max_speed`` m/s.
+
+    Units: a ``units`` (or ``unit``) column holding ``m`` / ``ft`` (or ``metres``, ``feet``, ...)
+    decides; without one, the ``units`` argument must say (``"m"`` or ``"ft"``, converted to metres
+    here) — a table without either is an error, never assumed to be metres."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"table not found: {path}")
@@ -186,26 +223,26 @@ def read_tidy_table(path: str | Path, rate_hz: int = RATE_HZ, units: str = "m") 
             i = int(np.argmax(bad))
             raise _fail_row(path, int(lines[i]), f"{'row' if path.suffix == '.parquet' else 'line'} holds a "
                                                  f"missing or non-numeric {key!r}")
-    if units not in ("m", "ft"):
-        raise ValueError(f"{path}: units must be 'm' or 'ft', got {units!r}")
-    scale = FEET if units == "ft" else 1.0
+    scale = FEET if _table_units(path, df, units) == "ft" else 1.0
     vid = cols["vehicle_id"].astype(np.int64)
     return HighwayRecording.from_rows(
         path.name, rate_hz, str(path), track=vid, vehicle_id=vid, frame=cols["frame"].astype(np.int64),
         lat=cols["local_x"] * scale, lon=cols["local_y"] * scale, lane=cols["lane"].astype(np.int64),
-        agent_type=np.full(len(vid), int(AgentType.VEHICLE)), line=lines)
+        agent_type=np.full(len(vid), int(AgentType.VEHICLE)), line=lines, max_speed=max_speed)
 
 
-def read_ngsim(path: str | Path, geometry: str | Path | None = None,
-               max_lane: int | None = None) -> list[HighwayRecording]:
-    """Any NGSIM file by its suffix: ``.csv`` official (or tidy, by its header), ``.txt``, ``.parquet``."""
+def read_ngsim(path: str | Path, geometry: str | Path | None = None, max_lane: int | None = None,
+               units: str | None = None, max_speed: float | None = MAX_SPEED["highway"]) -> list[HighwayRecording]:
+    """Any NGSIM file by its suffix: ``.csv`` official (or tidy, by its header), ``.txt``, ``.parquet``.
+    ``units`` applies to tidy tables without a units column (:func:`read_tidy_table`); the official
+    formats are feet by definition."""
     path = Path(path)
     if path.suffix == ".parquet":
-        return [read_tidy_table(path)]
+        return [read_tidy_table(path, units=units, max_speed=max_speed)]
     if path.suffix == ".txt":
-        return [read_ngsim_txt(path, max_lane)]
+        return [read_ngsim_txt(path, max_lane, max_speed)]
     if path.suffix == ".csv":
         if "Total_Frames" not in [h.strip() for h in _header(path)] and "vehicle_id" in _header(path):
-            return [read_tidy_table(path)]
-        return read_ngsim_csv(path, max_lane, geometry)
+            return [read_tidy_table(path, units=units, max_speed=max_speed)]
+        return read_ngsim_csv(path, max_lane, geometry, max_speed)
     raise HighwayFormatError(f"{path}: unknown NGSIM file type {path.suffix!r} (expected .csv, .txt, .parquet)")

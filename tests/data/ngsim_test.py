@@ -185,7 +185,7 @@ def test_real_peachtree_raw_rows():
 
 def test_real_i80_parquet():
     path = _need(SHARED / "i80_emd_reconstructed_carfollowing" / "df.parquet")
-    rec = read_ngsim(path)[0]
+    rec = read_ngsim(path, units="m")[0]  # the table has no units column; its source says metres
     df = pd.read_parquet(path)
     assert len(rec) == len(df) and len(np.unique(rec.vehicle_id)) == 142
     assert set(np.unique(rec.lane)) <= {1, 2, 3}
