@@ -6,6 +6,9 @@ Tool subcommands (``bench-data``, ``compare``, ``bench``, ``preprocess``, ``doma
 ``export``, ``memory``, ``sweep``) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
 adding one never touches the Lightning wiring: map a name to ``"module:function"``, where the
 function takes the remaining argv and returns an exit code.
+
+A config is code (every ``class_path`` is imported and run); ``--safe-config`` anywhere on the command
+line restricts it to the project's own stack (:mod:`causaltraj.config_trust`).
 """
 
 from __future__ import annotations
@@ -104,6 +107,10 @@ def _check_ckpt_path(args: list[str]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    if "--safe-config" in args:  # checked before anything a config names is imported (config_trust)
+        from causaltraj.config_trust import run_safely
+
+        return run_safely(main, args)
     if args and args[0] in TOOLS:
         return _run_tool(args[0], args[1:])
     _check_ckpt_path(args)
