@@ -83,6 +83,12 @@ class CausalTrajCLI(LightningCLI):
         cb = self.trainer.checkpoint_callback
         if self.trainer.fast_dev_run or not isinstance(cb, ModelCheckpoint) or not cb.best_model_path:
             return
+        if cb.dirpath and os.path.dirname(os.path.realpath(cb.best_model_path)) != os.path.realpath(cb.dirpath):
+            # resumed from another folder's checkpoint without saving one here: Lightning kept that
+            # run's best_model_path, which is not this run's result
+            rank_zero_info(f"no final table: this run saved no best checkpoint in {cb.dirpath} (the best so far, "
+                           f"{cb.best_model_path}, belongs to the run it resumed from)")
+            return
         rank_zero_info(f"best checkpoint: {cb.best_model_path}")
         self.trainer.validate(self.model, datamodule=self.datamodule, ckpt_path=cb.best_model_path)
 

@@ -294,7 +294,7 @@ class ApolloScapeDataset(Dataset):
         return TrajectorySample(
             target_history=feats[0], target_history_mask=mask[0],
             neighbour_history=feats[1:], neighbour_history_mask=mask[1:],
-            neighbour_type=agent_types[rows[1:]], origin=origin.float(), heading=heading.float(), sample_id=sid,
+            neighbour_type=agent_types[rows[1:]], origin=origin.double(), heading=heading.float(), sample_id=sid,
             future=future, future_mask=future_mask, agent_type=int(TYPE_TO_AGENT[raw_type]))
 
 
@@ -383,6 +383,12 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         if missing:
             raise FileNotFoundError(f"ApolloScapeDataModule: {split} files not found: {missing}")
         return paths
+
+    def split_description(self, split: Split) -> str:
+        files = [self.predict_file] if split == "predict" else self.split_files(split)
+        names = ", ".join(str(p) for p in files[:10]) + (f", ... ({len(files)} files)" if len(files) > 10 else "")
+        return (f"read {names}; a sample needs a target observed in the last of {self.history_steps} frames "
+                f"and with ground truth in at least one of the {self.future_steps} future frames")
 
     def build_dataset(self, split: Split) -> ApolloScapeDataset:
         start = time.perf_counter()

@@ -125,7 +125,8 @@ class TrajectorySample:
       ``map_polylines_mask``: ``N_m × P``. ``N_m`` may be 0.
     * ``bev``: ``C × H × W`` float or ``None``.
     * ``future``: ``T_f × 2`` or ``None`` (inference); ``future_mask``: ``T_f`` bool.
-    * ``origin``: ``2`` global position of the target at its last observed step (m);
+    * ``origin``: ``2`` float64 global position of the target at its last observed step (m; float64
+      because global coordinates are large: float32 has a step of 0.0625 m at 1e6 m);
       ``heading``: scalar, global heading (rad) of the target frame.
     * ``agent_type``, ``lateral_maneuver``, ``longitudinal_maneuver``, ``domain``: ints, ``-1`` = unknown.
     * ``neighbour_grid``: ``N_a`` long, optional: cell of each neighbour in a dataset-defined grid
@@ -223,9 +224,12 @@ class SceneBatch:
     * ``bev`` ``B × C × H × W`` or ``None``
     * ``future`` ``B × T_f × 2`` or ``None``, ``future_mask`` ``B × T_f``
     * ``agent_type``, ``lateral_maneuver``, ``longitudinal_maneuver``, ``domain``: ``B`` long
-    * ``origin`` ``B × 2``, ``heading`` ``B``: the transform back to the global frame
+    * ``origin`` ``B × 2`` float64, ``heading`` ``B``: the transform back to the global frame
     * ``neighbour_grid`` ``B × N_a`` long or ``None``: dataset-defined grid cell per neighbour (−1 = none)
     * ``sample_ids``: B strings
+    * ``capped``: how many scenes of this batch the collate caps cut (neighbours, map polylines,
+      points per polyline; see :data:`MAX_NEIGHBOURS`), counted by the datamodule and logged once
+      per run
     """
 
     target_history: Tensor
@@ -248,6 +252,7 @@ class SceneBatch:
     future: Tensor | None = None
     future_mask: Tensor | None = None
     neighbour_grid: Tensor | None = None
+    capped: tuple[int, int, int] = (0, 0, 0)
 
     @property
     def batch_size(self) -> int:
@@ -267,11 +272,13 @@ class SceneBatch:
         return dataclasses.replace(self, **changes)
 
     def to_global(self, xy: Tensor) -> Tensor:
-        """Map target-frame points ``B × ... × 2`` to the dataset's global frame."""
-        cos, sin = torch.cos(self.heading), torch.sin(self.heading)
+        """Map target-frame points ``B × ... × 2`` to the dataset's global frame, in float64 (the
+        global coordinates keep the origin's precision)."""
+        heading = self.heading.double()
+        cos, sin = torch.cos(heading), torch.sin(heading)
         rot = torch.stack([torch.stack([cos, -sin], -1), torch.stack([sin, cos], -1)], -2)  # B×2×2
         shape = xy.shape
-        flat = xy.reshape(shape[0], -1, 2)
+        flat = xy.double().reshape(shape[0], -1, 2)
         out = flat @ rot.transpose(1, 2) + self.origin[:, None, :]
         return out.reshape(shape)
 
@@ -338,12 +345,20 @@ def _nearest(xy: Tensor, valid: Tensor, k: int) -> Tensor:
 def cap_sample(s: TrajectorySample, max_neighbours: int = MAX_NEIGHBOURS, max_polylines: int = MAX_MAP_POLYLINES,
                max_points: int = MAX_POLYLINE_POINTS) -> TrajectorySample:
     """``s`` within the collate caps (the same object when already within them)."""
+    return _cap(s, max_neighbours, max_polylines, max_points)[0]
+
+
+def _cap(s: TrajectorySample, max_neighbours: int, max_polylines: int,
+         max_points: int) -> tuple[TrajectorySample, tuple[bool, bool, bool]]:
+    """:func:`cap_sample` and which caps cut it (neighbours, polylines, points)."""
+    cut = [False, False, False]
     changes: dict[str, Tensor] = {}
     if s.neighbour_history.shape[0] > max_neighbours:
         m = s.neighbour_history_mask.bool()
         last = (m.long() * torch.arange(1, m.shape[1] + 1)).argmax(1)  # last valid step (0 if none)
         pos = s.neighbour_history[torch.arange(m.shape[0]), last, :2]
         keep = _nearest(pos[:, None], m.any(1, keepdim=True), max_neighbours)
+        cut[0] = True
         changes.update(neighbour_history=s.neighbour_history[keep], neighbour_history_mask=s.neighbour_history_mask[keep],
                        neighbour_type=s.neighbour_type[keep])
         if s.neighbour_grid is not None:
@@ -353,12 +368,14 @@ def cap_sample(s: TrajectorySample, max_neighbours: int = MAX_NEIGHBOURS, max_po
         if mp.shape[0] > max_polylines:
             keep = _nearest(mp[..., :2], mm.bool(), max_polylines)
             mp, mm = mp[keep], mm[keep]
+            cut[1] = True
         if mp.shape[1] > max_points:
             idx = torch.linspace(0, mp.shape[1] - 1, max_points).round().long()
             mp, mm = mp[:, idx], mm[:, idx]
+            cut[2] = True
         if mp is not s.map_polylines:
             changes.update(map_polylines=mp, map_polylines_mask=mm)
-    return dataclasses.replace(s, **changes) if changes else s
+    return (dataclasses.replace(s, **changes) if changes else s), (cut[0], cut[1], cut[2])
 
 
 def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = False,
@@ -375,8 +392,11 @@ def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = 
         raise BatchValidationError("collate_samples got an empty list of samples")
     for s in samples:
         s.validate(require_future=require_future)
+    capped = (0, 0, 0)
     if caps is not None:
-        samples = [cap_sample(s, *caps) for s in samples]
+        results = [_cap(s, *caps) for s in samples]
+        samples = [s for s, _ in results]
+        capped = tuple(int(sum(cut[k] for _, cut in results)) for k in range(3))  # type: ignore[assignment]
     first = samples[0]
     for s in samples[1:]:
         if s.target_history.shape != first.target_history.shape:
@@ -413,9 +433,10 @@ def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = 
         lateral_maneuver=longs("lateral_maneuver"),
         longitudinal_maneuver=longs("longitudinal_maneuver"),
         domain=longs("domain"),
-        origin=stack("origin").float(),
+        origin=stack("origin").double(),  # global coordinates: float32 would round 1e6 m to 0.0625 m
         heading=stack("heading").float().reshape(len(samples)),
         sample_ids=[s.sample_id for s in samples],
+        capped=capped,  # type: ignore[arg-type]
     )
     if first.map_polylines is not None:
         pl_mask = _pad_stack([s.map_polylines_mask.bool() for s in samples], 2, False)

@@ -9,10 +9,18 @@ from typing import Any, Literal
 
 import lightning.pytorch as pl
 import torch
+from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import DataLoader, Dataset
 from torch.utils.data.distributed import DistributedSampler
 
-from causaltraj.data.batch import AGENT_FEATURES, SampleCollator, SceneBatch
+from causaltraj.data.batch import (
+    AGENT_FEATURES,
+    MAX_MAP_POLYLINES,
+    MAX_NEIGHBOURS,
+    MAX_POLYLINE_POINTS,
+    SampleCollator,
+    SceneBatch,
+)
 from causaltraj.data.random_source import SampleKeyedRandom
 from causaltraj.data.transforms import BatchTransform
 
@@ -151,16 +159,24 @@ class TrajectoryDataModule(pl.LightningDataModule):
         self.eval_transforms = list(eval_transforms or [])
         self.transform_seed = transform_seed
         self._train_generator: torch.Generator | None = None
+        # scenes seen / cut by each collate cap since the stage started (logged once, at teardown)
+        self._cap_counts = [0, 0, 0, 0]
 
     def build_dataset(self, split: Split) -> Dataset:
         raise NotImplementedError
+
+    def split_description(self, split: Split) -> str:
+        """What ``split`` was built from (files read, the rule a sample must meet), for the error when
+        it has no sample; datamodules that read files override it."""
+        return ""
 
     def _dataset(self, split: Split) -> Dataset:
         if split not in self.datasets:
             ds = self.build_dataset(split)
             if len(ds) == 0:  # type: ignore[arg-type]
+                detail = self.split_description(split)
                 raise ValueError(f"{type(self).__name__}: split {split!r} has 0 samples; check the data "
-                                 "paths and filters in the config")
+                                 f"paths and filters in the config{f' ({detail})' if detail else ''}")
             self.datasets[split] = ds
         return self.datasets[split]
 
@@ -204,6 +220,10 @@ class TrajectoryDataModule(pl.LightningDataModule):
     def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
         if not isinstance(batch, SceneBatch):
             return batch
+        # counted here, in the trainer's process: collation may run in DataLoader workers
+        self._cap_counts[0] += batch.batch_size
+        for k, n in enumerate(batch.capped):
+            self._cap_counts[k + 1] += int(n)
         training = self.trainer is not None and self.trainer.training
         transforms = self.train_transforms if training else self.eval_transforms
         if not transforms:
@@ -217,6 +237,26 @@ class TrajectoryDataModule(pl.LightningDataModule):
         for i, transform in enumerate(transforms):
             batch = transform(batch, source.substream(i))
         return batch
+
+    def capped_summary(self) -> str | None:
+        """One line on the scenes the collate caps cut since the stage started (``None``: none was)."""
+        seen, nb, pl_, pts = self._cap_counts
+        if not (nb or pl_ or pts):
+            return None
+        parts = [f"{n} over {cap} {what}" for n, cap, what in ((nb, MAX_NEIGHBOURS, "neighbours"),
+                                                              (pl_, MAX_MAP_POLYLINES, "map polylines"),
+                                                              (pts, MAX_POLYLINE_POINTS, "points per polyline")) if n]
+        return (f"{type(self).__name__}: the collate caps cut scenes this run (of {seen} scenes batched on this "
+                f"process: {', '.join(parts)}); the nearest neighbours / polylines were kept and long polylines "
+                "subsampled (causaltraj.data.batch.MAX_NEIGHBOURS)")
+
+    def teardown(self, stage: str) -> None:
+        # once per run (fit includes its validation): how many scenes the caps changed
+        summary = self.capped_summary()
+        if summary is not None:
+            rank_zero_info(summary)
+        self._cap_counts = [0, 0, 0, 0]
+        super().teardown(stage)
 
     def _loader(self, split: Split, shuffle: bool) -> DataLoader:
         """The loader of ``split``.

@@ -164,7 +164,7 @@ class EthUcyDataset(Dataset):
         return TrajectorySample(
             target_history=feats[0], target_history_mask=mask[0], neighbour_history=feats[1:],
             neighbour_history_mask=mask[1:], neighbour_type=torch.full((n_nb,), int(AgentType.PEDESTRIAN)),
-            origin=origin.float(), heading=heading.float(), sample_id=sid, future=future, future_mask=future_mask,
+            origin=origin.double(), heading=heading.float(), sample_id=sid, future=future, future_mask=future_mask,
             agent_type=int(AgentType.PEDESTRIAN), domain=self.domain)
 
 
@@ -213,6 +213,12 @@ class EthUcyDataModule(TrajectoryDataModule):
         if not files:
             raise FileNotFoundError(f"EthUcyDataModule: no *.txt file in {folder}")
         return files
+
+    def split_description(self, split: Split) -> str:
+        files = self.split_files(split)
+        names = ", ".join(str(p) for p in files[:10]) + (f", ... ({len(files)} files)" if len(files) > 10 else "")
+        return (f"read {names}; a sample needs a pedestrian present in all {self.history_steps + self.future_steps} "
+                f"frames ({self.history_steps} + {self.future_steps}, frame_step {self.frame_step}) of a window")
 
     def build_dataset(self, split: Split) -> EthUcyDataset:
         start = time.perf_counter()

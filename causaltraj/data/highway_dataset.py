@@ -136,7 +136,7 @@ class HighwayDataset(Dataset):
         nb_feats, nb_mask = feats[b:].split(split), mask[b:].split(split)
         nb_cells, nb_types = cells.split(split), nbr_type.split(split)
         rec = np.asarray(s.recording)[rows].astype(np.int64)
-        origin = torch.from_numpy(np.stack([lat0, lon0], -1)).float()
+        origin = torch.from_numpy(np.stack([lat0, lon0], -1)).double()  # float64: see SceneBatch.origin
         lines = np.asarray(s.line)[rows]
         vids, frames = np.asarray(s.vehicle_id)[rows], np.asarray(s.frame)[rows]
         lat_lab, lon_lab = np.asarray(s.lateral)[ks], np.asarray(s.longitudinal)[ks]

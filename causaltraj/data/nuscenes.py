@@ -155,7 +155,7 @@ class NuScenesDataset(Dataset):
         return TrajectorySample(
             target_history=feats[0], target_history_mask=mask[0],
             neighbour_history=feats[rows], neighbour_history_mask=mask[rows], neighbour_type=types[rows],
-            origin=torch.from_numpy(rec["origin"]).float(), heading=torch.from_numpy(rec["heading"]).float()[0],
+            origin=torch.from_numpy(rec["origin"]).double(), heading=torch.from_numpy(rec["heading"]).float()[0],
             sample_id=str(rec["token"]),
             map_polylines=points, map_polylines_mask=pmask,
             bev=bev, future=future, future_mask=future_mask, agent_type=int(types[0]),

@@ -542,7 +542,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
         map_polylines=pieces,
         map_points_mask=pieces_ok,
         map_offsets=offsets.astype(np.int64),
-        origin=global_origin.astype(np.float32),
+        origin=global_origin.astype(np.float64),
         heading=global_heading.astype(np.float32),
         lateral_maneuver=lateral.astype(np.int64),
         longitudinal_maneuver=longitudinal.astype(np.int64),

@@ -1,5 +1,6 @@
 """Validated reading of numeric text tables (the ApolloScape and ETH/UCY formats), with errors that
-name the file and line: empty files, truncated rows, extra columns, non-numbers, NaN/inf."""
+name the file and line: empty files, truncated rows, extra columns, a wrong delimiter (a row of the
+right width under ``,`` / ``;`` / ``|``), non-numbers, NaN/inf."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ def _nonblank_line_numbers(path: Path) -> np.ndarray:
 
 
 def _diagnose(path: Path, ncols: int, names: Sequence[str], delimiter: str | None,
-              error: type[ValueError]) -> ValueError:
+              error: type[ValueError], kind: str = "text") -> ValueError:
     """Find the first malformed line (only called after the fast reader failed)."""
     with open(path, encoding="utf-8", errors="replace") as fh:
         for i, line in enumerate(fh, 1):
@@ -29,6 +30,14 @@ def _diagnose(path: Path, ncols: int, names: Sequence[str], delimiter: str | Non
             if not parts:
                 continue
             if len(parts) != ncols:
+                for other in (",", ";", "|"):
+                    # a row of the right width under another separator: the delimiter is wrong, the
+                    # row is not truncated
+                    if other != delimiter and len(body.strip().split(other)) == ncols:
+                        expected = repr(delimiter) if delimiter else "whitespace (tabs or spaces)"
+                        return error(
+                            f"{path}:{i}: wrong delimiter: the row is separated by {other!r}, but {kind} files are "
+                            f"separated by {expected} ({ncols} columns: {' '.join(names)}): {line.strip()!r}")
                 what = "truncated row" if len(parts) < ncols else "too many columns"
                 return error(
                     f"{path}:{i}: {what}: expected {ncols} columns ({' '.join(names)}), got {len(parts)}: "
@@ -58,7 +67,7 @@ def read_table(path: str | Path, names: Sequence[str], delimiter: str | None = N
             warnings.simplefilter("ignore", UserWarning)  # "input contained no data": handled below
             rows = np.loadtxt(path, dtype=np.float64, ndmin=2, delimiter=delimiter, comments="#")
     except ValueError:
-        raise _diagnose(path, ncols, names, delimiter, error) from None
+        raise _diagnose(path, ncols, names, delimiter, error, kind) from None
     if rows.size == 0:
         raise error(f"{path}: the file is empty (no data rows); expected {kind} rows "
                                      f"'{' '.join(names)}'")

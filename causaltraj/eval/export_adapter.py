@@ -20,8 +20,9 @@ from torch import Tensor, nn
 
 from causaltraj.data.batch import SceneBatch
 
-#: SceneBatch fields never exported: ground truth (absent at inference) and the python list of ids
-EXCLUDED = ("future", "future_mask", "sample_ids")
+#: SceneBatch fields never exported: ground truth (absent at inference), the python list of ids and
+#: the collate-cap counts
+EXCLUDED = ("future", "future_mask", "sample_ids", "capped")
 #: axes that vary between batches (names used for ONNX dynamic axes)
 DYNAMIC_AXES = {"target_history": {0: "batch"}, "target_history_mask": {0: "batch"},
                 "neighbour_history": {0: "batch", 1: "neighbours"},

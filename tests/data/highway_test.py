@@ -103,7 +103,7 @@ def test_dataset_samples_in_the_target_frame(tmp_path):
     # the global frame: to_global maps the target back to its (lat, lon)
     batch = collate_samples([ds[i] for i in range(4)] + [x], require_future=True)
     g = batch.to_global(batch.future)[-1, 0]
-    assert torch.allclose(g, torch.tensor([18 * FEET, 6 * 43 * FEET]), atol=1e-3)
+    assert torch.allclose(g, torch.tensor([18 * FEET, 6 * 43 * FEET], dtype=torch.float64), atol=1e-3)
 
 
 def test_lane_polylines_estimated_from_lane_ids(tmp_path):

@@ -69,7 +69,8 @@ def test_fixture_windows_targets_neighbours_and_frames(tmp_path):
     assert float(d.heading) == pytest.approx(math.pi, abs=1e-6)
     assert float(d.target_history[:4].abs().sum()) == 0.0  # unobserved steps are zero
     glob_future = collate_samples([d], require_future=True).to_global(d.future[None])[0]
-    torch.testing.assert_close(glob_future, torch.stack([30.0 - torch.arange(1.0, 7.0), torch.ones(6)], -1))
+    torch.testing.assert_close(glob_future, torch.stack([30.0 - torch.arange(1.0, 7.0), torch.ones(6)], -1).double(),
+                               atol=1e-5, rtol=0)  # the target-frame future is float32
 
 
 def test_fixture_cv_metrics_match_hand_computed_values(tmp_path):

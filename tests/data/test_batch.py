@@ -96,7 +96,7 @@ def test_to_moves_every_tensor_and_to_global_inverts_the_target_frame():
     local = torch.tensor([[[1.0, 0.0], [0.0, 2.0]]])
     out = batch.to_global(local)[0]
     c, s = math.cos(0.3), math.sin(0.3)
-    expected = torch.tensor([[10 + c, -3 + s], [10 - 2 * s, -3 + 2 * c]])
+    expected = torch.tensor([[10 + c, -3 + s], [10 - 2 * s, -3 + 2 * c]], dtype=torch.float64)  # global: float64
     assert torch.allclose(out, expected, atol=1e-5)
 
 
@@ -130,7 +130,7 @@ def test_to_target_frame_is_the_inverse_of_to_global():
     batch.heading = torch.tensor([0.3, -2.5])
     local = torch.randn(2, 4, 2)
     back = to_target_frame(batch.to_global(local), batch.origin[:, None, :], batch.heading[:, None])
-    assert torch.allclose(back, local, atol=1e-5)
+    assert torch.allclose(back, local.double(), atol=1e-5)
     # a point one metre ahead along the heading is (1, 0) in the target frame
     ahead = batch.origin + torch.stack([batch.heading.cos(), batch.heading.sin()], -1)
-    assert torch.allclose(to_target_frame(ahead, batch.origin, batch.heading), torch.tensor([[1.0, 0.0]] * 2), atol=1e-6)
+    assert torch.allclose(to_target_frame(ahead, batch.origin, batch.heading), torch.tensor([[1.0, 0.0]] * 2, dtype=torch.float64), atol=1e-6)
