@@ -245,6 +245,12 @@ def write_hash_sidecar(path: str | os.PathLike, data: bytes | None = None) -> Pa
 _VERIFIED: set[tuple[str, int, int, int]] = set()
 
 
+def clear_verified() -> None:
+    """Forget which files this process has verified, so that the next load hashes them again (for
+    benchmarks, and long-lived processes that want a fresh check)."""
+    _VERIFIED.clear()
+
+
 def verify_checkpoint(path: str | os.PathLike) -> None:
     """Check that the checkpoint at ``path`` is the file that was written (cost: one read of the file).
 
