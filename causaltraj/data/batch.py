@@ -131,6 +131,8 @@ class TrajectorySample:
     * ``neighbour_grid``: ``N_a`` long, optional: cell of each neighbour in a dataset-defined grid
       (CS-LSTM's 13 × 3 lane grid on highway data, index lane·13 + cell, ``-1`` = outside).
     * ``sample_id``: a human-readable id (file and line, scene index) used in every error message.
+    * ``group``: int, ``-1`` = unknown: the sample's subpopulation where a dataset defines one (the
+      synthetic testbed's causal group), read by group-robust objectives and per-group metrics.
     """
 
     target_history: Tensor
@@ -151,6 +153,7 @@ class TrajectorySample:
     longitudinal_maneuver: int = -1
     domain: int = 0
     neighbour_grid: Tensor | None = None
+    group: int = -1
 
     def validate(self, require_future: bool = False) -> None:
         """Check shapes and finiteness; raise :class:`BatchValidationError` naming the sample and field."""
@@ -226,6 +229,7 @@ class SceneBatch:
     * ``origin`` ``B × 2``, ``heading`` ``B``: the transform back to the global frame
     * ``neighbour_grid`` ``B × N_a`` long or ``None``: dataset-defined grid cell per neighbour (−1 = none)
     * ``sample_ids``: B strings
+    * ``group`` ``B`` long or ``None``: subpopulation id (−1 = unknown; see :class:`TrajectorySample`)
     """
 
     target_history: Tensor
@@ -248,6 +252,7 @@ class SceneBatch:
     future: Tensor | None = None
     future_mask: Tensor | None = None
     neighbour_grid: Tensor | None = None
+    group: Tensor | None = None
 
     @property
     def batch_size(self) -> int:
@@ -416,6 +421,7 @@ def collate_samples(samples: Sequence[TrajectorySample], require_future: bool = 
         origin=stack("origin").float(),
         heading=stack("heading").float().reshape(len(samples)),
         sample_ids=[s.sample_id for s in samples],
+        group=longs("group"),
     )
     if first.map_polylines is not None:
         pl_mask = _pad_stack([s.map_polylines_mask.bool() for s in samples], 2, False)

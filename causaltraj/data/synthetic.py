@@ -12,10 +12,28 @@ the same in every domain:
 * **route choice** at intersections among the successors the lane topology offers
   (T-junction: left / right; 4-way: left / straight / right).
 
-Domains change only the *distributions* of the map S and of the other agents T. The ``source``
-domain plants the spurious pattern of the paper's Figure 1: crosswalks mostly without pedestrians,
-so "keep speed through a crosswalk" is what a pattern matcher learns; the ``shifted`` domain has
-pedestrians at most crosswalks, more intersections and lower speed limits.
+Domains change only the *distributions* of the latent variables, never the mechanisms. They come
+in pairs (:data:`DOMAIN_PAIRS`), a training domain and a test domain:
+
+* ``covariate`` (``source`` → ``shifted``): a **covariate shift**. ``source`` has crosswalks mostly
+  without pedestrians, ``shifted`` has pedestrians at most crosswalks, more intersections and lower
+  speed limits. The cause of yielding is observed in both, so conditioning on the inputs already
+  blocks every backdoor path: this pair tests robustness to a change of scene mix, not causal logic.
+* ``map_confounded`` (``zone_train`` → ``zone_test``): a **planted map shortcut**. A non-causal
+  crosswalk style (``zebra``, lane type 5 instead of 3) accompanies a crossing pedestrian 90 % of the
+  time in training and 10 % at test. The style never changes anyone's motion.
+* ``history_confounded`` (``brake_train`` → ``brake_test``): a **planted history shortcut**. Drivers
+  who brake during the observed history (for reasons no input shows) meet a crossing pedestrian 90 %
+  of the time in training and 10 % at test; after the history they drive on at their desired speed.
+
+In both planted pairs the spurious attribute A is drawn first and the crossing pedestrian C given A,
+with P(C | crosswalk) = 0.5 in every domain: the test domain reverses the association, not the
+frequency of the cause. ``SyntheticConfig.pedestrian_occlusion`` hides the crossing pedestrian from
+the inputs with probability q (an observation model: the scene and its future are unchanged), which
+makes the shortcut worth learning in training.
+
+:class:`Intervention` re-simulates the same scenes, from the same random state, with one variable set:
+do(C), do(A), or the pedestrian's visibility — the interventional ground truth of the testbed.
 
 Map point features are :data:`MAP_FEATURES`; agents use :data:`causaltraj.data.batch.AGENT_FEATURES`.
 Scenes are in the scene frame first (the road the target approaches runs along +x, right-hand
@@ -40,7 +58,7 @@ from causaltraj.data.bev import rasterize_bev
 #: Map point features: position (m), unit tangent, speed limit (m/s), crosswalk / stop-line flags,
 #: lane type (:data:`LANE_TYPES` index).
 MAP_FEATURES: tuple[str, ...] = ("x", "y", "tx", "ty", "speed_limit", "is_crosswalk", "is_stop_line", "lane_type")
-LANE_TYPES: tuple[str, ...] = ("through", "left_turn", "right_turn", "crosswalk", "stop_line")
+LANE_TYPES: tuple[str, ...] = ("through", "left_turn", "right_turn", "crosswalk", "stop_line", "zebra_crosswalk")
 MAP_TYPES: tuple[str, ...] = ("straight", "curve", "t_junction", "four_way")
 
 _LANE_W = 3.5  # lane width (m)
@@ -64,12 +82,65 @@ class DomainConfig:
     leader_prob: float = 0.5
     max_other_vehicles: int = 3
     max_sidewalk_pedestrians: int = 2
+    #: the planted non-causal attribute A: ``None``, ``zebra`` (crosswalk style) or ``brake`` (the
+    #: target brakes during its history); it exists only in scenes with a crosswalk
+    spurious: str | None = None
+    spurious_prob: float = 0.5  # P(A | crosswalk)
+    #: P(C | crosswalk, A = 0), P(C | crosswalk, A = 1); replaces ``pedestrian_at_crosswalk_prob``
+    pedestrian_given_spurious: tuple[float, float] = (0.5, 0.5)
+    history_brake: tuple[float, float] = (1.5, 3.0)  # m/s², range of the braking in the history
 
 
+SPURIOUS_ATTRIBUTES: tuple[str, ...] = ("zebra", "brake")
+
+_URBAN = ((0.35, 0.35, 0.15, 0.15), 0.7)  # map-type probabilities, crosswalk probability
 DOMAINS: dict[str, DomainConfig] = {
     "source": DomainConfig("source", (0.35, 0.35, 0.15, 0.15), 0.7, 0.1, (11.0, 16.0), (0.3, 0.7)),
     "shifted": DomainConfig("shifted", (0.15, 0.15, 0.35, 0.35), 0.7, 0.8, (11.0, 16.0), (0.7, 0.3)),
+    "zone_train": DomainConfig("zone_train", *_URBAN, 0.5, (11.0, 16.0), (0.5, 0.5), spurious="zebra",
+                               pedestrian_given_spurious=(0.1, 0.9)),
+    "zone_test": DomainConfig("zone_test", *_URBAN, 0.5, (11.0, 16.0), (0.5, 0.5), spurious="zebra",
+                              pedestrian_given_spurious=(0.9, 0.1)),
+    "brake_train": DomainConfig("brake_train", *_URBAN, 0.5, (11.0, 16.0), (0.5, 0.5), spurious="brake",
+                                pedestrian_given_spurious=(0.1, 0.9)),
+    "brake_test": DomainConfig("brake_test", *_URBAN, 0.5, (11.0, 16.0), (0.5, 0.5), spurious="brake",
+                               pedestrian_given_spurious=(0.9, 0.1)),
 }
+
+#: pair name → (training domain, test domain)
+DOMAIN_PAIRS: dict[str, tuple[str, str]] = {
+    "covariate": ("source", "shifted"),
+    "map_confounded": ("zone_train", "zone_test"),
+    "history_confounded": ("brake_train", "brake_test"),
+}
+
+
+def partner_domain(domain: str) -> str:
+    """The other domain of ``domain``'s pair (train ↔ test)."""
+    for a, b in DOMAIN_PAIRS.values():
+        if domain in (a, b):
+            return b if domain == a else a
+    raise ValueError(f"unknown synthetic domain {domain!r}; expected one of {sorted(DOMAINS)}")
+
+
+@dataclass(frozen=True)
+class Intervention:
+    """do(·) on the latent variables of a scene. ``None`` leaves a variable as drawn.
+
+    Every random number is still drawn, in the same order, so an intervened run re-simulates the
+    same scenes from the same random state; only the set variable and what it causes change.
+
+    * ``crossing_pedestrian``: do(C) — put a crossing pedestrian at every crosswalk, or remove it.
+    * ``spurious``: do(A) — set the planted attribute (zebra style / history braking) where a
+      crosswalk exists.
+    * ``resample_spurious``: draw A independently of C (the interventional data augmentation baseline).
+    * ``pedestrian_visible``: override the occlusion draw (an observation, not a cause).
+    """
+
+    crossing_pedestrian: bool | None = None
+    spurious: bool | None = None
+    resample_spurious: bool = False
+    pedestrian_visible: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -89,6 +160,7 @@ class SyntheticConfig:
     with_bev: bool = False
     bev_size: int = 32
     bev_resolution: float = 2.0
+    pedestrian_occlusion: float = 0.0  # q: probability that the crossing pedestrian is not observed
 
 
 @dataclass
@@ -97,7 +169,8 @@ class SyntheticScenes:
 
     Map polylines are ragged: ``map_polylines[map_offsets[i]:map_offsets[i+1]]`` belong to scene i.
     ``truth`` holds the latent causal variables (for analysis only, never a model input):
-    ``map_type``, ``crosswalk``, ``crossing_pedestrian``, ``target_yielded``.
+    ``map_type``, ``crosswalk``, ``crossing_pedestrian``, ``target_yielded``, ``spurious`` (A),
+    ``pedestrian_occluded``.
     """
 
     target_history: np.ndarray  # S × T_h × 6
@@ -275,8 +348,16 @@ def _interp(values: np.ndarray, scene: np.ndarray, route: np.ndarray, s: np.ndar
     return a + (b - a) * f
 
 
+def _set(value: bool | None, drawn: np.ndarray) -> np.ndarray:
+    return drawn if value is None else np.full_like(drawn, value)
+
+
 def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: SyntheticConfig,
-                    rng: np.random.Generator) -> SyntheticScenes:
+                    rng: np.random.Generator, aux: np.random.Generator,
+                    intervention: Intervention | None = None) -> SyntheticScenes:
+    """``rng`` draws everything the original benchmark draws, in its original order; ``aux`` draws the
+    testbed's variables (A, braking, occlusion), so the covariate pair's scenes are unchanged by them."""
+    do = intervention or Intervention()
     map_type = rng.choice(4, n, p=np.asarray(domain.map_type_probs) / sum(domain.map_type_probs))
     speed_limit = rng.choice(domain.speed_limits, n, p=np.asarray(domain.speed_limit_probs) / sum(domain.speed_limit_probs))
     has_cw = rng.random(n) < domain.crosswalk_prob
@@ -352,7 +433,23 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     # ---- pedestrians: crossing ones (the cause of yielding) and sidewalk strollers (distractors)
     n_cross = 1
     n_side = domain.max_sidewalk_pedestrians
-    cross = has_cw & (rng.random(n) < domain.pedestrian_at_crosswalk_prob)
+    u_spurious, u_resample, u_occlusion = aux.random(n), aux.random(n), aux.random(n)
+    brake_decel = aux.uniform(*domain.history_brake, n)
+    spurious = has_cw & (u_spurious < domain.spurious_prob) if domain.spurious else np.zeros(n, dtype=bool)
+    u_cross = rng.random(n)
+    if domain.spurious:  # A first, then C given A: do(C) leaves A as drawn
+        p_cross = np.where(spurious, domain.pedestrian_given_spurious[1], domain.pedestrian_given_spurious[0])
+        cross = has_cw & (u_cross < p_cross)
+    else:
+        cross = has_cw & (u_cross < domain.pedestrian_at_crosswalk_prob)
+    cross = has_cw & _set(do.crossing_pedestrian, cross)
+    if domain.spurious:
+        if do.resample_spurious:
+            spurious = has_cw & (u_resample < domain.spurious_prob)
+        spurious = has_cw & _set(do.spurious, spurious)
+    occluded = ~_set(do.pedestrian_visible, u_occlusion >= cfg.pedestrian_occlusion)
+    zebra = spurious if domain.spurious == "zebra" else np.zeros(n, dtype=bool)
+    braking = spurious if domain.spurious == "brake" else np.zeros(n, dtype=bool)
     side_sign = rng.choice([-1.0, 1.0], n)
     ped_speed = rng.uniform(1.0, 1.6, n)
     t_edge = obs_end + rng.uniform(-3.0, 4.0, n)  # time the pedestrian reaches the kerb
@@ -406,6 +503,8 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
         s_star = s0 + np.maximum(v * t_gap + v * dv_eff / (2 * np.sqrt(a_max * b_comf)), 0.0)
         interaction = np.where(np.isfinite(gap_eff), (s_star / np.maximum(gap_eff, 0.1)) ** 2, 0.0)
         acc = np.clip(a_max * (1 - (v / np.maximum(v0, 0.1)) ** 4 - interaction), -8.0, a_max)
+        if t >= obs_first * sim_dt and t < obs_end:  # the planted braking, during the history only
+            acc[:, 0] = np.where(braking, np.minimum(acc[:, 0], -brake_decel), acc[:, 0])
         if step >= obs_first and (step - obs_first) % sub == 0:
             k = (step - obs_first) // sub
             veh_xy[:, :, k] = pos
@@ -417,7 +516,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
         v_new = np.maximum(v + acc * sim_dt, 0.0)
         s = np.minimum(s + 0.5 * (v + v_new) * sim_dt, _ROUTE_LEN - 1.0)
         v = v_new
-    ped_present = np.concatenate([cross[:, None], side_present], 1)
+    ped_present = np.concatenate([(cross & ~occluded)[:, None], side_present], 1)
 
     # ---- target frame at the last observed step
     h_idx = cfg.history_steps - 1
@@ -494,6 +593,7 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
     pieces[..., 5] = (pc_idx == n_lane_pieces)[:, None]
     pieces[..., 6] = (pc_idx == n_lane_pieces + 1)[:, None]
     lane_type = np.where(is_lane, lanes_all["lane_type"][sc_idx, lane_of_piece], 3 + (pc_idx - n_lane_pieces))
+    lane_type = np.where(zebra[sc_idx] & (pc_idx == n_lane_pieces), 5, lane_type)  # the zebra style
     pieces[..., 7] = lane_type[:, None]
     pieces_ok = ok[sc_idx, pc_idx]
     counts = np.bincount(sc_idx, minlength=n)
@@ -549,13 +649,17 @@ def _generate_chunk(n: int, domain: DomainConfig, domain_id: int, cfg: Synthetic
         domain=np.full(n, domain_id, dtype=np.int64),
         bev=bev,
         truth=dict(map_type=map_type.astype(np.int64), crosswalk=has_cw, crossing_pedestrian=cross,
-                   target_yielded=yielded),
+                   target_yielded=yielded, spurious=spurious, pedestrian_occluded=cross & occluded),
     )
 
 
 def generate_scenes(num_scenes: int, domain: str | DomainConfig = "source", seed: int = 0,
-                    config: SyntheticConfig | None = None, chunk_size: int = 2048) -> SyntheticScenes:
+                    config: SyntheticConfig | None = None, chunk_size: int = 2048,
+                    intervention: Intervention | None = None) -> SyntheticScenes:
     """Generate ``num_scenes`` scenes of one domain, deterministically from ``seed``.
+
+    With ``intervention``, the same scenes (same ``seed``, ``config`` and ``chunk_size``) are
+    re-simulated with the intervened variables set (:class:`Intervention`).
 
     Work is vectorised over the scenes of a chunk (``chunk_size`` bounds memory); the result does
     not depend on how many chunks a run is split into only if ``chunk_size`` is kept fixed.
@@ -572,8 +676,12 @@ def generate_scenes(num_scenes: int, domain: str | DomainConfig = "source", seed
     else:
         dom = domain
     domain_id = list(DOMAINS).index(dom.name) if dom.name in DOMAINS else len(DOMAINS)
+    if not 0.0 <= cfg.pedestrian_occlusion <= 1.0:
+        raise ValueError(f"pedestrian_occlusion must be in [0, 1], got {cfg.pedestrian_occlusion}")
     rng = np.random.default_rng(seed)
+    aux = np.random.default_rng(np.random.SeedSequence([seed, 0x7E57]))  # the testbed's own stream
     parts = []
     for start in range(0, num_scenes, chunk_size):
-        parts.append(_generate_chunk(min(chunk_size, num_scenes - start), dom, domain_id, cfg, rng))
+        parts.append(_generate_chunk(min(chunk_size, num_scenes - start), dom, domain_id, cfg, rng, aux,
+                                     intervention))
     return parts[0] if len(parts) == 1 else SyntheticScenes.concatenate(parts)

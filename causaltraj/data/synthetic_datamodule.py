@@ -14,11 +14,24 @@ from torch.utils.data import Dataset
 from causaltraj.data.batch import TrajectorySample
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.synthetic import (
+    DOMAINS,
     MAP_FEATURES,
+    Intervention,
     SyntheticConfig,
     SyntheticScenes,
     generate_scenes,
+    partner_domain,
 )
+
+
+def scene_groups(scenes: SyntheticScenes) -> np.ndarray:
+    """Causal group of every scene, ``S`` int: 2·A + Y with A the planted spurious attribute and Y
+    "the target yielded" (0 = A off, no yield; 1 = A off, yield; 2 = A on, no yield; 3 = A on, yield)."""
+    spurious = scenes.truth.get("spurious", np.zeros(len(scenes), dtype=bool))
+    return (2 * spurious.astype(np.int64) + scenes.truth["target_yielded"].astype(np.int64))
+
+
+GROUP_NAMES: tuple[str, ...] = ("A off, no yield", "A off, yield", "A on, no yield", "A on, yield")
 from causaltraj.data.transforms import BatchTransform
 
 
@@ -40,6 +53,7 @@ class SyntheticTrajectoryDataset(Dataset):
         self._map, self._map_ok = t(scenes.map_polylines), t(scenes.map_points_mask)
         self._bev = None if scenes.bev is None else t(scenes.bev)
         self._origin, self._heading = t(scenes.origin), t(scenes.heading)
+        self._group = scene_groups(scenes) if "target_yielded" in scenes.truth else None
 
     def __len__(self) -> int:
         return len(self.scenes)
@@ -67,20 +81,28 @@ class SyntheticTrajectoryDataset(Dataset):
             lateral_maneuver=int(sc.lateral_maneuver[i]),
             longitudinal_maneuver=int(sc.longitudinal_maneuver[i]),
             domain=int(sc.domain[i]),
+            group=-1 if self._group is None else int(self._group[i]),
         )
 
 
 class SyntheticDataModule(TrajectoryDataModule):
     """The embedded benchmark. Train, val and the ``iid`` test come from ``train_domain``; the
-    ``shifted`` test comes from the other domain (same mechanisms, different S and T distributions).
-    Every (domain, split) pair has its own seed derived from ``seed``, so splits never share scenes and
-    the test scenes of a domain are the same whichever domain was trained on.
+    ``shifted`` test comes from the other domain of its pair (same mechanisms, other distributions of
+    the latent variables; :data:`causaltraj.data.synthetic.DOMAIN_PAIRS`). Every (domain, split) pair
+    has its own seed derived from ``seed``, so splits never share scenes and the test scenes of a
+    domain are the same whichever domain was trained on.
 
     Args:
         num_train, num_val, num_test: scenes per split.
-        train_domain: ``source`` (the planted spurious correlation) or ``shifted`` (an in-domain
-            reference for the shifted test).
+        train_domain: a domain of :data:`~causaltraj.data.synthetic.DOMAINS`: ``source`` / ``shifted``
+            (the covariate-shift pair), ``zone_train`` / ``zone_test`` (planted map shortcut),
+            ``brake_train`` / ``brake_test`` (planted history shortcut). Training on a pair's test
+            domain gives the in-domain oracle.
         test_split: ``iid`` or ``shifted`` for the test (and predict) stage.
+        pedestrian_occlusion: q, the probability that a crossing pedestrian is hidden from the inputs
+            (every split; the scenes and futures do not change).
+        train_intervention: ``none``, or ``resample_spurious``: train and val scenes with the planted
+            attribute drawn independently of its cause (interventional data augmentation).
         seed: master seed.
         history_steps, future_steps, dt: observation sampling (steps, steps, seconds).
         with_map: provide map polylines (switch off to test map-free predictors).
@@ -97,7 +119,7 @@ class SyntheticDataModule(TrajectoryDataModule):
         num_val: int = 1000,
         num_test: int = 2000,
         test_split: Literal["iid", "shifted"] = "iid",
-        train_domain: Literal["source", "shifted"] = "source",
+        train_domain: str = "source",
         seed: int = 0,
         history_steps: int = 6,
         future_steps: int = 12,
@@ -112,14 +134,22 @@ class SyntheticDataModule(TrajectoryDataModule):
         train_transforms: Sequence[BatchTransform] | None = None,
         eval_transforms: Sequence[BatchTransform] | None = None,
         transform_seed: int = 0,
+        pedestrian_occlusion: float = 0.0,
+        train_intervention: Literal["none", "resample_spurious"] = "none",
     ) -> None:
         super().__init__(batch_size=batch_size, num_workers=num_workers, pin_memory=pin_memory,
                          train_transforms=train_transforms, eval_transforms=eval_transforms,
                          transform_seed=transform_seed)
         if test_split not in ("iid", "shifted"):
             raise ValueError(f"test_split must be 'iid' or 'shifted', got {test_split!r}")
-        if train_domain not in ("source", "shifted"):
-            raise ValueError(f"train_domain must be 'source' or 'shifted', got {train_domain!r}")
+        if train_domain not in DOMAINS:
+            raise ValueError(f"train_domain must be one of {sorted(DOMAINS)}, got {train_domain!r}")
+        if train_intervention not in ("none", "resample_spurious"):
+            raise ValueError(f"train_intervention must be 'none' or 'resample_spurious', got {train_intervention!r}")
+        if train_intervention != "none" and DOMAINS[train_domain].spurious is None:
+            raise ValueError(f"train_intervention={train_intervention!r} needs a domain with a planted attribute; "
+                             f"{train_domain!r} has none")
+        self.train_intervention = train_intervention
         self.save_hyperparameters()
         self.train_domain = train_domain
         self.sizes = {"train": num_train, "val": num_val, "test": num_test, "predict": num_test}
@@ -127,7 +157,8 @@ class SyntheticDataModule(TrajectoryDataModule):
         self.seed = seed
         self.with_map = with_map
         self.config = SyntheticConfig(history_steps=history_steps, future_steps=future_steps, dt=dt,
-                                      with_bev=with_bev, bev_size=bev_size, bev_resolution=bev_resolution)
+                                      with_bev=with_bev, bev_size=bev_size, bev_resolution=bev_resolution,
+                                      pedestrian_occlusion=pedestrian_occlusion)
         self.map_features = MAP_FEATURES if with_map else None
 
     @property
@@ -136,7 +167,7 @@ class SyntheticDataModule(TrajectoryDataModule):
         return self.config.dt
 
     def split_seed(self, domain: str, split: str) -> int:
-        codes = ({"source": 0, "shifted": 1}[domain], {"train": 0, "val": 1, "test": 2}[split])
+        codes = (list(DOMAINS).index(domain), {"train": 0, "val": 1, "test": 2}[split])
         return int(np.random.SeedSequence([self.seed, *codes]).generate_state(1)[0])
 
     def domain_of(self, split: Split) -> str:
@@ -144,7 +175,7 @@ class SyntheticDataModule(TrajectoryDataModule):
             raise ValueError(f"test_split must be 'iid' or 'shifted', got {self.test_split!r}")
         if split in ("train", "val") or self.test_split == "iid":
             return self.train_domain
-        return "source" if self.train_domain == "shifted" else "shifted"
+        return partner_domain(self.train_domain)
 
     def build_dataset(self, split: Split) -> SyntheticTrajectoryDataset:
         n = self.sizes[split]
@@ -154,7 +185,11 @@ class SyntheticDataModule(TrajectoryDataModule):
         domain = self.domain_of(split)
         kind = "test" if split == "predict" else split
         start = time.perf_counter()
-        scenes = generate_scenes(n, domain, seed=self.split_seed(domain, kind), config=self.config)
+        intervention = None
+        if self.train_intervention == "resample_spurious" and split in ("train", "val"):
+            intervention = Intervention(resample_spurious=True)
+        scenes = generate_scenes(n, domain, seed=self.split_seed(domain, kind), config=self.config,
+                                 intervention=intervention)
         rank_zero_info(f"synthetic {split}: {n} scenes of domain {domain!r} in {time.perf_counter() - start:.1f} s")
         return SyntheticTrajectoryDataset(scenes, f"{domain}-{kind}", with_map=self.with_map,
                                           with_future=split != "predict")
