@@ -40,6 +40,7 @@ TOOLS: dict[str, str] = {
     "export": "causaltraj.eval.export:main",
     "memory": "causaltraj.eval.memory:main",
     "sweep": "causaltraj.eval.sweep:main",
+    "testbed": "causaltraj.eval.testbed:main",
 }
 
 

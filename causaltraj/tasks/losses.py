@@ -32,6 +32,22 @@ L0Name = Literal["min_ade", "wsade", "mse"]
 ModeSelection = Literal["best", "maneuver"]
 
 
+def _sample_mean(per_sample: Tensor, weights: Tensor | None) -> Tensor:
+    """Mean over the batch, or the ``weights``-weighted mean (``B``)."""
+    if weights is None:
+        return per_sample.mean()
+    return (per_sample * weights).sum() / weights.sum().clamp(min=1e-12)
+
+
+def _step_mean(per_step: Tensor, mask: Tensor, weights: Tensor | None) -> Tensor:
+    """Mean over the valid steps of the batch (``B × T``), each sample's steps weighted by its weight."""
+    zero = torch.zeros_like(per_step)
+    if weights is None:
+        return torch.where(mask, per_step, zero).sum() / mask.sum().clamp(min=1)
+    w = weights.unsqueeze(-1)
+    return (torch.where(mask, per_step, zero) * w).sum() / (mask * w).sum().clamp(min=1e-12)
+
+
 def _masked_ce(logits: Tensor | None, labels: Tensor) -> Tensor | None:
     if logits is None:
         return None
@@ -71,8 +87,12 @@ class TrajectoryLoss(nn.Module):
             class_w[cid] = w
         self.register_buffer("class_weights", class_w, persistent=False)
 
-    def forward(self, pred: Prediction, batch: SceneBatch) -> dict[str, Tensor]:
-        """Returns ``loss`` (scalar to minimise) and its detached components for logging."""
+    def forward(self, pred: Prediction, batch: SceneBatch, sample_weights: Tensor | None = None) -> dict[str, Tensor]:
+        """Returns ``loss`` (scalar to minimise) and its detached components for logging.
+
+        ``sample_weights`` (``B``, ≥ 0, optional) turn every batch mean of L0 and L_NLL into a
+        weighted mean — the hook of the group-robust objectives (:mod:`causaltraj.tasks.group_objectives`).
+        Without it the loss is exactly the unweighted one."""
         if batch.future is None or batch.future_mask is None:
             raise ValueError("TrajectoryLoss needs batch.future; this batch has no ground truth")
         target, mask = batch.future, batch.future_mask
@@ -86,22 +106,25 @@ class TrajectoryLoss(nn.Module):
             match = (pred.mode_maneuvers.unsqueeze(0) == labels.unsqueeze(1)).all(-1)  # B × K
             best = torch.where(match.any(-1), match.long().argmax(-1), best)
         arange = torch.arange(traj.shape[0], device=traj.device)
+        sw = sample_weights
         if self.l0 == "min_ade":
-            l0 = ade[arange, best].mean()
+            l0 = _sample_mean(ade[arange, best], sw)
         elif self.l0 == "wsade":
             w = self.class_weights[batch.agent_type.clamp(min=0, max=3)] * (batch.agent_type >= 0)
+            w = w if sw is None else w * sw
             l0 = (ade[arange, best] * w).sum() / w.sum().clamp(min=1e-6)
         else:
             se = ((traj[arange, best] - target) ** 2).sum(-1)
-            l0 = torch.where(mask, se, torch.zeros_like(se)).sum() / mask.sum().clamp(min=1)
+            l0 = _step_mean(se, mask, sw)
         terms = {"l0": l0}
         if self.nll and pred.scales is not None:
             scale = pred.scales[arange, best].clamp(min=self.scale_floor)  # B × T × 2
             err = (traj[arange, best] - target).abs()
             per_step = (torch.log(2 * scale) + err / scale).sum(-1) - 2 * math.log(2 * self.scale_floor)
-            nll = torch.where(mask, per_step, torch.zeros_like(per_step)).sum() / mask.sum().clamp(min=1)
+            nll = _step_mean(per_step, mask, sw)
             if pred.num_modes > 1:
-                nll = nll + F.cross_entropy(pred.mode_logits, best)
+                ce = F.cross_entropy(pred.mode_logits, best, reduction="none" if sw is not None else "mean")
+                nll = nll + (ce if sw is None else _sample_mean(ce, sw))
             terms["nll"] = nll
         total = self._weighted(terms)
         man = [c for c in (_masked_ce(pred.lateral_logits, batch.lateral_maneuver),

@@ -45,6 +45,9 @@ class TrajectoryTask(pl.LightningModule):
         miss_threshold: miss-rate tolerance (m), 2 m as nuscenes-devkit.
         optimizer: optimizer factory (``class_path`` + ``init_args`` in configs).
         lr_scheduler: optional scheduler factory, stepped per epoch.
+        group_objective: optional module ``(pred, batch) -> B weights`` that reweights the training
+            loss per sample (:mod:`causaltraj.tasks.group_objectives`: group reweighting, group
+            DRO); validation and test losses stay unweighted.
         init_weights: a checkpoint whose model weights initialise this task when a fit starts afresh
             (optimizer state and epoch are not taken over; ignored when resuming with ``ckpt_path``
             and outside ``fit``) — step 2 of the two-step strategy starts from step 1's weights.
@@ -59,12 +62,13 @@ class TrajectoryTask(pl.LightningModule):
         optimizer: OptimizerCallable = _default_optimizer,
         lr_scheduler: LRSchedulerCallable | None = None,
         init_weights: str | None = None,
+        group_objective: nn.Module | None = None,
     ) -> None:
         super().__init__()
         # Under LightningCLI the hparams are the parsed config (class paths, plain values), which lets
         # `--ckpt_path` and load_from_checkpoint rebuild the whole model; built in Python, the nn.Module
         # and callable arguments are not hparams (their weights are in the state dict anyway).
-        self.save_hyperparameters(ignore=[] if _built_by_cli() else ["model", "loss", "optimizer", "lr_scheduler"])
+        self.save_hyperparameters(ignore=[] if _built_by_cli() else ["model", "loss", "optimizer", "lr_scheduler", "group_objective"])
         self.model = model
         self.eval_modes = list(eval_modes)
         self.miss_threshold = miss_threshold
@@ -75,6 +79,7 @@ class TrajectoryTask(pl.LightningModule):
         self.val_metrics = metrics.clone(prefix="val/")
         self.test_metrics = metrics.clone(prefix="test/")
         self.init_weights = init_weights
+        self.group_objective = group_objective
 
     def on_fit_start(self) -> None:
         # only when a fit starts afresh: a resumed run (ckpt_path) already has its own weights, and
@@ -118,7 +123,8 @@ class TrajectoryTask(pl.LightningModule):
 
     def training_step(self, batch: SceneBatch, batch_idx: int) -> Tensor:
         pred = self(batch)
-        terms = self.loss_fn(pred, batch)
+        weights = None if self.group_objective is None else self.group_objective(pred, batch)
+        terms = self.loss_fn(pred, batch) if weights is None else self.loss_fn(pred, batch, sample_weights=weights)
         loss = terms["loss"]
         if not torch.isfinite(loss):
             raise NonFiniteLossError(

@@ -1,0 +1,404 @@
+"""``causaltraj testbed``: when does causal logic help? Regret against oracles, per group, and the
+response of predictions to interventions, on domain pairs with a known causal truth.
+
+``causaltraj testbed run --pair PAIR --seeds 0 1 2 3 4 --out DIR`` trains every method of
+:data:`METHODS` on the pair's training domain (or, for the in-domain oracle, on its test domain) once
+per seed and scores it on the pair's test domain; it skips runs whose ``result.json`` exists, so an
+interrupted sweep continues where it stopped. ``causaltraj testbed report --out DIR`` writes the
+tables (markdown + CSV) over every finished seed.
+
+What a run measures on the test domain (:func:`evaluate`):
+
+* minADE_k / minFDE_k overall and **per group** (planted attribute A on/off × target yielded or not,
+  :func:`causaltraj.data.synthetic_datamodule.scene_groups`), and the worst group;
+* **interventional-effect error**: the test scenes are re-simulated from the same random state with
+  do(A = 1) and do(A = 0), and with do(C = 1) and do(C = 0) (C: a visible crossing pedestrian). The
+  true effect is the difference of the simulated futures; the predicted effect is the difference of
+  the model's expected trajectories (Σ_k p_k·Y_k) on the two intervened inputs. The error is their
+  mean distance over the future steps, in scenes with a crosswalk (m). For the zebra attribute the
+  true effect is exactly 0, so any predicted effect is the shortcut.
+
+The report pairs every method with the plain host of the same seed (same data, same initial
+weights where the architecture is the same), and gives **regret** = method − oracle per seed against
+the in-domain oracle (same architecture trained on the test domain) and the cause oracle (same
+architecture, the pedestrian never occluded in training or test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from causaltraj.data.synthetic import DOMAIN_PAIRS, DOMAINS, Intervention, SyntheticConfig, generate_scenes
+from causaltraj.data.synthetic_datamodule import GROUP_NAMES, SyntheticDataModule, SyntheticTrajectoryDataset, scene_groups
+
+NUM_GROUPS = len(GROUP_NAMES)
+#: the CSV's metric columns: minADE_k overall, in the worst group, per group; effect errors
+CSV_COLUMNS: tuple[str, ...] = ("overall", "worst", *GROUP_NAMES, "do(A)", "do(C)")
+
+
+@dataclass(frozen=True)
+class Method:
+    """One cell of the testbed table.
+
+    * ``wrapper``: ``None`` (the plain host) or keyword arguments of a ``CausalWrapper`` around it
+      (``backdoor`` given as DiffusionBackdoor keyword arguments).
+    * ``objective``: ``None``, ``reweight`` (group reweighting) or ``group_dro``.
+    * ``train_on``: ``train`` (the pair's training domain) or ``test`` (the in-domain oracle).
+    * ``see_cause``: the crossing pedestrian is never occluded, in training and test (cause oracle).
+    * ``augment``: train on scenes whose planted attribute is resampled independently of its cause.
+    """
+
+    description: str
+    wrapper: dict | None = None
+    objective: str | None = None
+    train_on: str = "train"
+    see_cause: bool = False
+    augment: bool = False
+
+
+#: the plug-in as configs/synthetic/gru_causal.yaml sets it (zero counterfactual, context subtraction,
+#: diffusion strata of strength 0.2)
+PLUGIN_V1 = dict(backdoor=dict(num_steps=100, sample_steps=2, strength=0.2, num_layers=1),
+                 counterfactual="zeros", n_strata=3, combine="subtract")
+
+METHODS: dict[str, Method] = {
+    "erm": Method("plain host, empirical risk"),
+    "plugin": Method("host + CausalWrapper as configs/synthetic/gru_causal.yaml", wrapper=PLUGIN_V1),
+    "reweight": Method("group reweighting by training-group frequencies", objective="reweight"),
+    "group_dro": Method("online group DRO over the four groups", objective="group_dro"),
+    "augment": Method("interventional augmentation: A resampled independently of C in training", augment=True),
+    "oracle": Method("in-domain oracle: trained on the test domain", train_on="test"),
+    "cause_oracle": Method("cause oracle: the crossing pedestrian always visible", see_cause=True),
+}
+
+
+@dataclass(frozen=True)
+class TestbedSize:
+    """Scenes, model and schedule of every run (one size for every method, so runs pair)."""
+
+    num_train: int = 4000
+    num_val: int = 500
+    num_test: int = 2000
+    occlusion: float = 0.5
+    hidden_dim: int = 32
+    num_modes: int = 5
+    epochs: int = 8
+    batch_size: int = 64
+    lr: float = 3e-3
+    dro_step_size: float = 0.01
+
+
+def build_host(size: TestbedSize) -> nn.Module:
+    from causaltraj.baselines import GRUPredictor
+
+    return GRUPredictor(future_steps=12, num_modes=size.num_modes, hidden_dim=size.hidden_dim)
+
+
+def build_model(method: Method, size: TestbedSize) -> nn.Module:
+    host = build_host(size)
+    if method.wrapper is None:
+        return host
+    from causaltraj.plugins import CausalWrapper, DiffusionBackdoor
+
+    kwargs = dict(method.wrapper)
+    bd = kwargs.pop("backdoor", None)
+    backdoor = None if bd is None else DiffusionBackdoor(token_dim=host.context_dim, **bd)
+    return CausalWrapper(host, backdoor=backdoor, **kwargs)
+
+
+def datamodule(pair: str, method: Method, size: TestbedSize, seed: int) -> SyntheticDataModule:
+    train_domain, test_domain = DOMAIN_PAIRS[pair]
+    return SyntheticDataModule(
+        num_train=size.num_train, num_val=size.num_val, num_test=size.num_test, seed=seed,
+        train_domain=test_domain if method.train_on == "test" else train_domain, batch_size=size.batch_size,
+        pedestrian_occlusion=0.0 if method.see_cause else size.occlusion,
+        train_intervention="resample_spurious" if method.augment else "none")
+
+
+def group_frequencies(dataset: SyntheticTrajectoryDataset) -> list[float]:
+    counts = np.bincount(scene_groups(dataset.scenes), minlength=NUM_GROUPS)
+    return (counts / counts.sum()).tolist()
+
+
+# ------------------------------------------------------------------------------------------------
+# evaluation
+# ------------------------------------------------------------------------------------------------
+
+
+@torch.no_grad()
+def predict(model: nn.Module, scenes, seed: int, batch_size: int = 500) -> tuple[Tensor, Tensor]:
+    """Trajectories ``S × K × T_f × 2`` and mode probabilities ``S × K`` of ``model`` on ``scenes``."""
+    from causaltraj.data.batch import collate_samples
+
+    dataset = SyntheticTrajectoryDataset(scenes, "testbed")
+    model.eval()
+    torch.manual_seed(seed)  # the wrapper's strata are random: the same draws for every evaluation
+    trajs, probs = [], []
+    for start in range(0, len(dataset), batch_size):
+        batch = collate_samples([dataset[i] for i in range(start, min(start + batch_size, len(dataset)))])
+        pred = model(batch)
+        trajs.append(pred.trajectories)
+        probs.append(pred.probs)
+    return torch.cat(trajs), torch.cat(probs)
+
+
+def expected_trajectory(traj: Tensor, probs: Tensor) -> Tensor:
+    """Σ_k p_k·Y_k: ``S × T_f × 2``."""
+    return (traj * probs[..., None, None]).sum(1)
+
+
+def displacement_errors(traj: Tensor, probs: Tensor, future: Tensor, k: int) -> dict[str, Tensor]:
+    """Per-scene minADE_k, minFDE_k (over the k most likely modes) and ADE_1: each ``S``."""
+    from causaltraj.metrics.functional import ade_per_mode, fde_per_mode, top_k_modes
+
+    top = top_k_modes(traj, probs, k)
+    top1 = top_k_modes(traj, probs, 1)
+    return {f"minADE_{k}": ade_per_mode(top, future).amin(-1), f"minFDE_{k}": fde_per_mode(top, future).amin(-1),
+            "ADE_1": ade_per_mode(top1, future)[:, 0]}
+
+
+def effect_error(model: nn.Module, pair: str, seed: int, n: int, config: SyntheticConfig,
+                 on: Intervention, off: Intervention, eval_seed: int) -> dict[str, float]:
+    """Mean over scenes with a crosswalk of the step-averaged distance between the predicted and the
+    true effect of switching from ``off`` to ``on`` (m), and the mean size of each effect (m)."""
+    test_domain = DOMAIN_PAIRS[pair][1]
+    seed_test = SyntheticDataModule(seed=seed, train_domain=test_domain).split_seed(test_domain, "test")
+    a = generate_scenes(n, test_domain, seed=seed_test, config=config, intervention=on)
+    b = generate_scenes(n, test_domain, seed=seed_test, config=config, intervention=off)
+    true = torch.from_numpy(a.future - b.future)
+    pred = expected_trajectory(*predict(model, a, eval_seed)) - expected_trajectory(*predict(model, b, eval_seed))
+    keep = torch.from_numpy(a.truth["crosswalk"])
+    err = (pred - true).norm(dim=-1).mean(-1)[keep]
+    return {"error": float(err.mean()), "true": float(true.norm(dim=-1).mean(-1)[keep].mean()),
+            "predicted": float(pred.norm(dim=-1).mean(-1)[keep].mean()), "scenes": int(keep.sum())}
+
+
+def evaluate(model: nn.Module, pair: str, method: Method, size: TestbedSize, seed: int) -> dict:
+    """Everything a testbed run reports (see the module docstring)."""
+    dm = datamodule(pair, method, size, seed)
+    test_domain = DOMAIN_PAIRS[pair][1]
+    config = dm.config
+    scenes = generate_scenes(size.num_test, test_domain, seed=dm.split_seed(test_domain, "test"), config=config)
+    traj, probs = predict(model, scenes, seed)
+    errors = displacement_errors(traj, probs, torch.from_numpy(scenes.future), size.num_modes)
+    groups = torch.from_numpy(scene_groups(scenes))
+    out: dict = {"overall": {k: float(v.mean()) for k, v in errors.items()}, "groups": {}}
+    for g, name in enumerate(GROUP_NAMES):
+        sel = groups == g
+        if bool(sel.any()):
+            out["groups"][name] = {"count": int(sel.sum()), **{k: float(v[sel].mean()) for k, v in errors.items()}}
+    effects = {"do(A)": (Intervention(spurious=True), Intervention(spurious=False)),
+               "do(C)": (Intervention(crossing_pedestrian=True, pedestrian_visible=True),
+                         Intervention(crossing_pedestrian=False, pedestrian_visible=True))}
+    if DOMAINS[test_domain].spurious is None:
+        effects.pop("do(A)")
+    out["effects"] = {name: effect_error(model, pair, seed, size.num_test, config, on, off, seed)
+                      for name, (on, off) in effects.items()}
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# training
+# ------------------------------------------------------------------------------------------------
+
+
+def train(pair: str, method_name: str, size: TestbedSize, seed: int) -> tuple[nn.Module, dict]:
+    """Train one cell; returns the model and facts of the fit (seconds, epochs, parameters)."""
+    import lightning.pytorch as pl
+
+    from causaltraj.tasks import TrajectoryTask
+    from causaltraj.tasks.group_objectives import GroupDRO, GroupReweighting
+
+    method = METHODS[method_name]
+    pl.seed_everything(seed, workers=True, verbose=False)
+    model = build_model(method, size)
+    dm = datamodule(pair, method, size, seed)
+    dm.setup("fit")
+    objective = None
+    if method.objective == "reweight":
+        objective = GroupReweighting(group_frequencies(dm.datasets["train"]))
+    elif method.objective == "group_dro":
+        objective = GroupDRO(NUM_GROUPS, step_size=size.dro_step_size)
+    task = TrajectoryTask(model, eval_modes=[1, size.num_modes], group_objective=objective,
+                          optimizer=lambda p: torch.optim.AdamW(p, lr=size.lr, weight_decay=1e-4),
+                          lr_scheduler=lambda o: torch.optim.lr_scheduler.CosineAnnealingLR(o, size.epochs))
+    trainer = pl.Trainer(max_epochs=size.epochs, accelerator="cpu", devices=1, logger=False,
+                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                         gradient_clip_val=5.0, deterministic=False)
+    start = time.perf_counter()
+    trainer.fit(task, datamodule=dm)
+    seconds = time.perf_counter() - start
+    val = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+    return model, {"fit_seconds": seconds, "epochs": int(trainer.current_epoch),
+                   "parameters": sum(p.numel() for p in model.parameters()), "val": val}
+
+
+def _atomic_json(path: Path, record: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=1))
+    os.replace(tmp, path)
+
+
+def run_cell(pair: str, method: str, seed: int, size: TestbedSize, out: Path) -> Path:
+    """Train and evaluate one (pair, method, seed); skipped if its ``result.json`` exists."""
+    path = out / pair / method / f"seed_{seed}" / "result.json"
+    if path.exists():
+        return path
+    model, fit = train(pair, method, size, seed)
+    record = {"pair": pair, "method": method, "seed": seed, "size": asdict(size), "fit": fit,
+              "test": evaluate(model, pair, METHODS[method], size, seed),
+              "host": platform.node(), "torch_threads": torch.get_num_threads(),
+              "commit": os.environ.get("CAUSALTRAJ_COMMIT")}
+    _atomic_json(path, record)
+    return path
+
+
+# ------------------------------------------------------------------------------------------------
+# report
+# ------------------------------------------------------------------------------------------------
+
+
+def load_results(out: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted(out.glob("*/*/seed_*/result.json"))]
+
+
+def _metric(record: dict, name: str, k: int) -> float | None:
+    """A scalar of one run: ``overall``, ``worst``, a group name, or an effect error."""
+    t = record["test"]
+    key = f"minADE_{k}"
+    if name == "overall":
+        return t["overall"][key]
+    if name == "worst":
+        return max(g[key] for g in t["groups"].values())
+    if name in t["groups"]:
+        return t["groups"][name][key]
+    if name in t["effects"]:
+        return t["effects"][name]["error"]
+    return None
+
+
+def _mean_sd(values: Sequence[float]) -> str:
+    if not values:
+        return "–"
+    m = float(np.mean(values))
+    return f"{m:.3f}" if len(values) < 2 else f"{m:.3f} ± {float(np.std(values, ddof=1)):.3f}"
+
+
+def report(out: Path, doc: Path | None = None) -> str:
+    """Markdown tables per pair (and ``testbed.csv`` beside the results)."""
+    from causaltraj.eval.sweep import sign_test_p
+    from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
+
+    records = load_results(out)
+    if not records:
+        raise FileNotFoundError(f"no testbed results under {out} (run `causaltraj testbed run` first)")
+    by = {(r["pair"], r["method"], r["seed"]): r for r in records}
+    sections, csv_rows = [], []
+    for pair in [p for p in DOMAIN_PAIRS if any(r["pair"] == p for r in records)]:
+        k = next(r["size"]["num_modes"] for r in records if r["pair"] == pair)
+        methods = [m for m in METHODS if any(key[:2] == (pair, m) for key in by)]
+        seeds = sorted({key[2] for key in by if key[0] == pair})
+        groups = [g for g in GROUP_NAMES if any(g in r["test"]["groups"] for r in records if r["pair"] == pair)]
+        effects = [e for e in ("do(A)", "do(C)") if any(e in r["test"]["effects"] for r in records if r["pair"] == pair)]
+        columns = ["overall", "worst", *groups, *effects]
+
+        def values(m: str, col: str, minus: str | None = None) -> list[float]:
+            vals = []
+            for s in seeds:
+                a = by.get((pair, m, s))
+                b = by.get((pair, minus, s)) if minus else None
+                if a is None or (minus and b is None):
+                    continue
+                va = _metric(a, col, k)
+                vb = _metric(b, col, k) if b is not None else 0.0
+                if va is not None and vb is not None:
+                    vals.append(va - vb)
+            return vals
+
+        head = ["method", "seeds", *[f"minADE_{k} {c}" if c in ("overall", "worst") or c in groups else
+                                      f"{c} effect error" for c in columns]]
+        rows = [[m, len(values(m, "overall")), *[_mean_sd(values(m, c)) for c in columns]] for m in methods]
+        regret_head = ["method", "regret vs oracle: overall", "worst group", "regret vs cause oracle: overall",
+                       "worst group"]
+        regret = [[m, *[_mean_sd(values(m, c, o)) for o in ("oracle", "cause_oracle") for c in ("overall", "worst")]]
+                  for m in methods if m not in ("oracle", "cause_oracle")]
+        paired_head = ["method − erm", "metric", "mean diff", "lower in", "sign test p"]
+        paired = []
+        for m in methods:
+            if m == "erm" or m in ("oracle", "cause_oracle"):
+                continue
+            for c in ("overall", "worst", *effects):
+                d = values(m, c, "erm")
+                if not d:
+                    continue
+                wins, n = sum(x < 0 for x in d), sum(x != 0 for x in d)
+                paired.append([m, c, f"{np.mean(d):+.3f}", f"{wins} / {len(d)}", f"{sign_test_p(wins, n):.3g}"])
+        for m in methods:
+            for s in seeds:
+                if (pair, m, s) in by:
+                    r = by[(pair, m, s)]
+                    csv_rows.append([pair, m, s, *[_metric(r, c, k) for c in CSV_COLUMNS],
+                                     round(r["fit"]["fit_seconds"], 1)])
+        train_dom, test_dom = DOMAIN_PAIRS[pair]
+        sections.append("\n".join([
+            f"### {pair}: train `{train_dom}` → test `{test_dom}` (mean ± sd over seeds {seeds})", "",
+            "Test-domain minADE (m) overall, in the worst group and per group; interventional-effect "
+            "error (m, lower is better):", "", markdown_table(head, rows), "",
+            "Regret (method − oracle of the same seed, m):", "", markdown_table(regret_head, regret), "",
+            "Paired with the plain host (same seed), exact two-sided sign test:", "",
+            markdown_table(paired_head, paired), ""]))
+    write_csv(out / "testbed.csv", ["pair", "method", "seed", *CSV_COLUMNS, "fit_seconds"], csv_rows)
+    text = "\n".join(sections)
+    atomic_write_text(out / "testbed.md", text)
+    if doc is not None:
+        atomic_write_text(doc, text)
+    return text
+
+
+# ------------------------------------------------------------------------------------------------
+# command line
+# ------------------------------------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="causaltraj testbed", allow_abbrev=False, description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="train and score methods × seeds (resumable)", allow_abbrev=False)
+    run.add_argument("--pair", choices=sorted(DOMAIN_PAIRS), required=True)
+    run.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS))
+    run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    run.add_argument("--out", type=Path, default=Path("runs/testbed"))
+    for f, default in asdict(TestbedSize()).items():
+        run.add_argument(f"--{f.replace('_', '-')}", type=type(default), default=default)
+    rep = sub.add_parser("report", help="tables over the finished runs", allow_abbrev=False)
+    rep.add_argument("--out", type=Path, default=Path("runs/testbed"))
+    rep.add_argument("--doc", type=Path, default=None, help="also write the tables to this markdown file")
+    return p
+
+
+def main(argv: Sequence[str]) -> int:
+    args = _parser().parse_args(list(argv))
+    if args.command == "report":
+        print(report(args.out, args.doc))
+        return 0
+    size = TestbedSize(**{f: getattr(args, f) for f in asdict(TestbedSize())})
+    for seed in args.seeds:  # seed-major: a partial sweep has complete pairs early
+        for m in args.methods:
+            start = time.perf_counter()
+            path = run_cell(args.pair, m, seed, size, args.out)
+            print(f"{args.pair} {m} seed {seed}: {path} ({time.perf_counter() - start:.0f} s)", flush=True)
+    return 0
