@@ -8,7 +8,9 @@ Sub-commands (each writes a markdown table and a CSV, atomically, under ``--out`
   of the domains — paper Figure 4 (:mod:`causaltraj.eval.generalisation`);
 * ``ablation``: variants A–E of the native model — paper Tables 7–8 (:mod:`causaltraj.eval.ablation`);
 * ``efficiency``: the ``causaltraj bench`` figures of several configs in one process — paper Table 6
-  (:mod:`causaltraj.eval.efficiency`).
+  (:mod:`causaltraj.eval.efficiency`);
+* ``sensitivity``: how far each model's predictions move when one input group (history, neighbours
+  by type, map and its attributes, BEV) is removed (:mod:`causaltraj.eval.sensitivity`).
 
 ``causaltraj eval SUBCOMMAND --help`` lists each one's options.
 """
@@ -24,6 +26,7 @@ SUBCOMMANDS: dict[str, str] = {
     "generalization": "causaltraj.eval.generalisation",
     "ablation": "causaltraj.eval.ablation",
     "efficiency": "causaltraj.eval.efficiency",
+    "sensitivity": "causaltraj.eval.sensitivity",
 }
 
 

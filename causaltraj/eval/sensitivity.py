@@ -1,0 +1,88 @@
+"""``causaltraj eval sensitivity``: which inputs does a trained model use?
+
+For each input group of the test data — the target history, all neighbours and each neighbour
+type, the map and each map attribute, the BEV — the mean displacement (m) of the predicted
+trajectories when that group is removed or replaced by its counterfactual
+(:mod:`causaltraj.data.batch_interventions`), for the most likely mode and over all modes.
+Several models are shown side by side (for example a plain host and the same host wrapped)::
+
+    causaltraj eval sensitivity --config configs/synthetic/gru.yaml --ckpt A.ckpt \\
+        --config configs/synthetic/gru_causal.yaml --ckpt B.ckpt --out runs/sensitivity
+
+Writes ``sensitivity.md`` and ``sensitivity.csv`` under ``--out`` (atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+COLUMNS = ("best_mode", "all_modes")
+
+
+def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, dict[str, float]]:
+    """Sample-weighted mean of :func:`~causaltraj.plugins.sensitivity.input_sensitivity` over the
+    first ``num_batches`` test batches."""
+    from causaltraj.data.batch_interventions import default_interventions
+    from causaltraj.plugins.sensitivity import input_sensitivity
+
+    datamodule.setup("test")
+    totals: dict[str, dict[str, float]] = {}
+    count = 0
+    for i, batch in enumerate(datamodule.test_dataloader()):
+        if i >= num_batches:
+            break
+        groups = default_interventions(batch, getattr(datamodule, "map_features", None))
+        result = input_sensitivity(task.model, batch, groups, seed=seed + i)
+        for name, values in result.items():
+            acc = totals.setdefault(name, dict.fromkeys(values, 0.0))
+            for k, v in values.items():
+                acc[k] += v * batch.batch_size
+        count += batch.batch_size
+    if count == 0:
+        raise ValueError("the test split gave no batches: nothing to measure")
+    return {name: {k: v / count for k, v in values.items()} for name, values in totals.items()}
+
+
+def main(argv: Sequence[str]) -> int:
+    p = argparse.ArgumentParser(prog="causaltraj eval sensitivity", allow_abbrev=False,
+                                description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", action="append", required=True, help="a model's config (repeat per model)")
+    p.add_argument("--ckpt", action="append", required=True, help="its checkpoint (one per --config, same order)")
+    p.add_argument("--name", action="append", default=None, help="column names (default: config stems)")
+    p.add_argument("--num-batches", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs/sensitivity"))
+    p.add_argument("overrides", nargs="*", help="CLI overrides applied to every config, e.g. --data.num_test=256")
+    args, extra = p.parse_known_args(list(argv))
+    if len(args.ckpt) != len(args.config):
+        p.error(f"{len(args.config)} --config but {len(args.ckpt)} --ckpt: give one checkpoint per config")
+    names = args.name or [Path(c).stem for c in args.config]
+    if len(names) != len(args.config):
+        p.error("give one --name per --config")
+    for ckpt in args.ckpt:
+        if not Path(ckpt).is_file():
+            p.error(f"--ckpt {ckpt}: no such file")
+
+    from causaltraj.eval.compare import _build
+    from causaltraj.eval.export import load_task_weights
+    from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
+
+    results = {}
+    for name, config, ckpt in zip(names, args.config, args.ckpt):
+        cli = _build(config, args.seed, [*args.overrides, *extra])
+        load_task_weights(cli.model, ckpt)
+        results[name] = sensitivity_of(cli.model, cli.datamodule, args.num_batches, args.seed)
+    groups = list(dict.fromkeys(g for r in results.values() for g in r))
+    head = ["input group", *[f"{n}: {c}" for n in names for c in COLUMNS]]
+    rows = [[g, *[("–" if g not in results[n] else f"{results[n][g][c]:.3f}") for n in names for c in COLUMNS]]
+            for g in groups]
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = ("Mean displacement of the predictions (m) when each input group is removed or replaced:\n\n"
+            + markdown_table(head, rows) + "\n")
+    atomic_write_text(args.out / "sensitivity.md", text)
+    write_csv(args.out / "sensitivity.csv", ["model", "group", *COLUMNS, "expected"],
+              [[n, g, *[results[n][g][c] for c in (*COLUMNS, "expected")]] for n in names for g in results[n]])
+    print(text)
+    return 0

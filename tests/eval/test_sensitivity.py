@@ -1,0 +1,93 @@
+"""The sensitivity probe and ``causaltraj eval sensitivity`` on hosts whose answer is known."""
+
+import csv
+
+import pytest
+import torch
+
+from causaltraj.baselines import ConstantVelocity, GRUPredictor
+from causaltraj.data.batch_interventions import (
+    default_interventions,
+    remove_map,
+    remove_neighbours,
+    remove_polylines_where,
+    replace_map_value,
+)
+from causaltraj.data.synthetic import MAP_FEATURES
+from causaltraj.plugins.sensitivity import input_sensitivity
+
+
+def _sens(model, batch):
+    return input_sensitivity(model, batch, default_interventions(batch, MAP_FEATURES))
+
+
+def test_groups_cover_history_neighbour_types_map_attributes_and_bev(synthetic_batch):
+    groups = default_interventions(synthetic_batch, MAP_FEATURES)
+    assert {"history", "neighbours", "neighbours: vehicle", "map", "map: crosswalks", "map: stop lines",
+            "map: zebra style", "map: speed limit", "bev"} <= set(groups)
+
+
+def test_interventions_change_only_their_group(synthetic_batch):
+    b = synthetic_batch
+    no_map = remove_map(b)
+    assert not no_map.map_mask.any() and torch.equal(no_map.neighbour_history, b.neighbour_history)
+    veh = remove_neighbours(b, 1)
+    assert not (veh.neighbour_mask & (b.neighbour_type == 1)).any()
+    assert torch.equal(veh.neighbour_mask, b.neighbour_mask & (b.neighbour_type != 1))
+    col = MAP_FEATURES.index("is_crosswalk")
+    no_cw = remove_polylines_where(b, col, 1.0)
+    cw = ((b.map_polylines[..., col] == 1) & b.map_polylines_mask).any(-1)
+    assert torch.equal(no_cw.map_mask, b.map_mask & ~cw) and bool(cw.any())
+    lt = MAP_FEATURES.index("lane_type")
+    zebra = b.map_polylines.clone()
+    zebra[..., lt] = torch.where(zebra[..., lt] == 3, torch.full_like(zebra[..., lt], 5.0), zebra[..., lt])
+    plain = replace_map_value(b.replace(map_polylines=zebra), lt, 5.0, 3.0)
+    assert torch.equal(plain.map_polylines, b.map_polylines)
+
+
+def test_a_host_that_ignores_the_map_shows_zero_for_the_map(synthetic_batch):
+    torch.manual_seed(0)
+    s = _sens(GRUPredictor(num_modes=3, hidden_dim=16, use_map=False), synthetic_batch)
+    for g in ("map", "map: crosswalks", "map: zebra style", "map: speed limit", "bev"):
+        assert s[g]["best_mode"] == 0.0 and s[g]["all_modes"] == 0.0, g
+    assert s["history"]["all_modes"] > 0.01 and s["neighbours"]["all_modes"] > 1e-4
+    torch.manual_seed(0)
+    with_map = _sens(GRUPredictor(num_modes=3, hidden_dim=16, use_map=True), synthetic_batch)
+    assert with_map["map"]["all_modes"] > 1e-3
+
+
+def test_a_host_that_reads_only_the_history_shows_zero_for_neighbours(synthetic_batch):
+    s = _sens(ConstantVelocity(future_steps=12), synthetic_batch)
+    for g, v in s.items():
+        if g.startswith(("neighbours", "map", "bev")):
+            assert v["best_mode"] == 0.0, g
+    assert s["history"]["best_mode"] > 0.5  # zero history = standing still
+
+
+def test_probe_restores_training_mode(synthetic_batch):
+    model = GRUPredictor(num_modes=3, hidden_dim=16).train()
+    input_sensitivity(model, synthetic_batch, {"map": remove_map})
+    assert model.training
+
+
+@pytest.mark.parametrize("use_map", [False])
+def test_eval_sensitivity_command_writes_tables(tmp_path, use_map):
+    from causaltraj.eval.compare import _build
+    from causaltraj.eval.sensitivity import main
+
+    config = "configs/synthetic/gru.yaml"
+    overrides = ["--data.num_train=32", "--data.num_val=16", "--data.num_test=32", "--data.batch_size=16",
+                 f"--model.init_args.model.init_args.use_map={str(use_map).lower()}",
+                 "--model.init_args.model.init_args.hidden_dim=16"]
+    cli = _build(config, 0, overrides)
+    ckpt = tmp_path / "w.ckpt"
+    torch.save({"state_dict": cli.model.state_dict()}, ckpt)
+    out = tmp_path / "out"
+    assert main(["--config", config, "--ckpt", str(ckpt), "--name", "no_map", "--num-batches", "2",
+                 "--out", str(out), *overrides]) == 0
+    rows = list(csv.DictReader(open(out / "sensitivity.csv")))
+    by = {r["group"]: r for r in rows}
+    assert float(by["map"]["best_mode"]) == 0.0 and float(by["history"]["all_modes"]) > 0
+    assert "| input group |" in (out / "sensitivity.md").read_text()
+    with pytest.raises(SystemExit):
+        main(["--config", config, "--ckpt", str(tmp_path / "missing.ckpt")])
