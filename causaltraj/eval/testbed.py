@@ -91,9 +91,11 @@ class TestbedSize:
     num_train: int = 4000
     num_val: int = 500
     num_test: int = 2000
-    occlusion: float = 0.5
+    occlusion: float = 0.8
     hidden_dim: int = 32
-    num_modes: int = 5
+    #: one mode: a multimodal predictor can hedge between "yield" and "drive on", so minADE_k hides a
+    #: shortcut that lives in its mode probabilities; the point prediction cannot hide it
+    num_modes: int = 1
     epochs: int = 8
     batch_size: int = 64
     lr: float = 3e-3
@@ -275,10 +277,10 @@ def load_results(out: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted(out.glob("*/*/seed_*/result.json"))]
 
 
-def _metric(record: dict, name: str, k: int) -> float | None:
-    """A scalar of one run: ``overall``, ``worst``, a group name, or an effect error."""
+def _metric(record: dict, name: str, key: str) -> float | None:
+    """A scalar of one run: metric ``key`` (``minADE_5``, ``ADE_1`` …) ``overall``, in the ``worst``
+    group or in a named group; or an effect error (``do(A)``, ``do(C)``)."""
     t = record["test"]
-    key = f"minADE_{k}"
     if name == "overall":
         return t["overall"][key]
     if name == "worst":
@@ -297,8 +299,9 @@ def _mean_sd(values: Sequence[float]) -> str:
     return f"{m:.3f}" if len(values) < 2 else f"{m:.3f} ± {float(np.std(values, ddof=1)):.3f}"
 
 
-def report(out: Path, doc: Path | None = None) -> str:
-    """Markdown tables per pair (and ``testbed.csv`` beside the results)."""
+def report(out: Path, doc: Path | None = None, metrics: Sequence[str] = ("minADE_{k}", "minFDE_{k}")) -> str:
+    """Markdown tables per pair and metric (and ``testbed.csv`` beside the results). ``metrics`` are
+    keys of a run's displacement errors; ``{k}`` is replaced by the runs' number of modes."""
     from causaltraj.eval.sweep import sign_test_p
     from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 
@@ -307,8 +310,8 @@ def report(out: Path, doc: Path | None = None) -> str:
         raise FileNotFoundError(f"no testbed results under {out} (run `causaltraj testbed run` first)")
     by = {(r["pair"], r["method"], r["seed"]): r for r in records}
     sections, csv_rows = [], []
-    for pair in [p for p in DOMAIN_PAIRS if any(r["pair"] == p for r in records)]:
-        k = next(r["size"]["num_modes"] for r in records if r["pair"] == pair)
+    for pair, metric in [(p, m) for p in DOMAIN_PAIRS if any(r["pair"] == p for r in records) for m in metrics]:
+        k = metric.format(k=next(r["size"]["num_modes"] for r in records if r["pair"] == pair))
         methods = [m for m in METHODS if any(key[:2] == (pair, m) for key in by)]
         seeds = sorted({key[2] for key in by if key[0] == pair})
         groups = [g for g in GROUP_NAMES if any(g in r["test"]["groups"] for r in records if r["pair"] == pair)]
@@ -328,7 +331,7 @@ def report(out: Path, doc: Path | None = None) -> str:
                     vals.append(va - vb)
             return vals
 
-        head = ["method", "seeds", *[f"minADE_{k} {c}" if c in ("overall", "worst") or c in groups else
+        head = ["method", "seeds", *[f"{k} {c}" if c in ("overall", "worst") or c in groups else
                                       f"{c} effect error" for c in columns]]
         rows = [[m, len(values(m, "overall")), *[_mean_sd(values(m, c)) for c in columns]] for m in methods]
         regret_head = ["method", "regret vs oracle: overall", "worst group", "regret vs cause oracle: overall",
@@ -340,7 +343,7 @@ def report(out: Path, doc: Path | None = None) -> str:
         for m in methods:
             if m == "erm" or m in ("oracle", "cause_oracle"):
                 continue
-            for c in ("overall", "worst", *effects):
+            for c in ("overall", "worst", *(effects if metric == metrics[0] else ())):
                 d = values(m, c, "erm")
                 if not d:
                     continue
@@ -350,17 +353,17 @@ def report(out: Path, doc: Path | None = None) -> str:
             for s in seeds:
                 if (pair, m, s) in by:
                     r = by[(pair, m, s)]
-                    csv_rows.append([pair, m, s, *[_metric(r, c, k) for c in CSV_COLUMNS],
+                    csv_rows.append([pair, k, m, s, *[_metric(r, c, k) for c in CSV_COLUMNS],
                                      round(r["fit"]["fit_seconds"], 1)])
         train_dom, test_dom = DOMAIN_PAIRS[pair]
         sections.append("\n".join([
-            f"### {pair}: train `{train_dom}` → test `{test_dom}` (mean ± sd over seeds {seeds})", "",
-            "Test-domain minADE (m) overall, in the worst group and per group; interventional-effect "
+            f"### {pair}, {k}: train `{train_dom}` → test `{test_dom}` (mean ± sd over seeds {seeds})", "",
+            f"Test-domain {k} (m) overall, in the worst group and per group; interventional-effect "
             "error (m, lower is better):", "", markdown_table(head, rows), "",
             "Regret (method − oracle of the same seed, m):", "", markdown_table(regret_head, regret), "",
             "Paired with the plain host (same seed), exact two-sided sign test:", "",
             markdown_table(paired_head, paired), ""]))
-    write_csv(out / "testbed.csv", ["pair", "method", "seed", *CSV_COLUMNS, "fit_seconds"], csv_rows)
+    write_csv(out / "testbed.csv", ["pair", "metric", "method", "seed", *CSV_COLUMNS, "fit_seconds"], csv_rows)
     text = "\n".join(sections)
     atomic_write_text(out / "testbed.md", text)
     if doc is not None:
