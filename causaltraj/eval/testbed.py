@@ -367,8 +367,21 @@ def report(out: Path, doc: Path | None = None, metrics: Sequence[str] = ("minADE
     text = "\n".join(sections)
     atomic_write_text(out / "testbed.md", text)
     if doc is not None:
-        atomic_write_text(doc, text)
+        atomic_write_text(doc, splice(doc.read_text() if doc.exists() else "", text))
     return text
+
+
+BEGIN, END = "<!-- testbed report: begin -->", "<!-- testbed report: end -->"
+
+
+def splice(document: str, tables: str) -> str:
+    """``document`` with the text between the report markers replaced by ``tables`` (the markers are
+    appended when missing), so a hand-written page keeps its prose around generated tables."""
+    block = f"{BEGIN}\n{tables}\n{END}"
+    if BEGIN in document and END in document:
+        head, rest = document.split(BEGIN, 1)
+        return head + block + rest.split(END, 1)[1]
+    return (document.rstrip() + "\n\n" if document.strip() else "") + block + "\n"
 
 
 # ------------------------------------------------------------------------------------------------

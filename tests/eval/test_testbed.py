@@ -62,3 +62,11 @@ def test_per_group_errors_equal_an_independent_computation():
         if (g == i).any():
             assert out["groups"][name]["minADE_1"] == pytest.approx(ade[g == i].mean(), rel=1e-5)
     assert out["overall"]["minADE_1"] == pytest.approx(ade.mean(), rel=1e-5)
+
+
+def test_splice_replaces_only_the_generated_block():
+    from causaltraj.eval.testbed import BEGIN, END, splice
+
+    doc = f"intro\n{BEGIN}\nold\n{END}\noutro\n"
+    assert splice(doc, "new") == f"intro\n{BEGIN}\nnew\n{END}\noutro\n"
+    assert splice("", "t") == f"{BEGIN}\nt\n{END}\n"
