@@ -32,7 +32,8 @@ DYNAMIC_AXES = {"target_history": {0: "batch"}, "target_history_mask": {0: "batc
                 "domain": {0: "batch"}, "origin": {0: "batch"}, "heading": {0: "batch"},
                 "map_polylines": {0: "batch", 1: "polylines"}, "map_polylines_mask": {0: "batch", 1: "polylines"},
                 "map_mask": {0: "batch", 1: "polylines"}, "bev": {0: "batch"},
-                "neighbour_grid": {0: "batch", 1: "neighbours"}, "noise": {1: "batch", 2: "polylines"},
+                "neighbour_grid": {0: "batch", 1: "neighbours"}, "group": {0: "batch"},
+                "noise": {1: "batch", 2: "polylines"},
                 "trajectories": {0: "batch"}, "mode_logits": {0: "batch"}, "scales": {0: "batch"}}
 
 
