@@ -110,18 +110,27 @@ class CSLSTM(nn.Module):
         soc = self.soc_maxpool(soc).flatten(1)
         return torch.cat([soc, F.leaky_relu(self.dyn_emb(tokens.target), 0.1)], -1)
 
-    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
+    def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
+        """Per-step states of the decoder LSTM for every maneuver pair, ``B × K × T_f × decoder_size``
+        (``copies``·B rows in and out; no noise is drawn)."""
         b, k, t = context.shape[0], self.num_modes, self.future_steps
-        lat_logits, lon_logits = self.op_lat(context), self.op_lon(context)
         cond = torch.cat([context.unsqueeze(1).expand(-1, k, -1), self.mode_code.expand(b, -1, -1)], -1)
         out, _ = self.dec_lstm(repeat(cond, "b k c -> (b k) t c", t=t))
-        out = rearrange(self.op(out), "(b k) t c -> b k t c", b=b)
+        return rearrange(out, "(b k) t c -> b k t c", b=b)
+
+    def decode_readout(self, hidden: Tensor, context: Tensor, batch: SceneBatch) -> Prediction:
+        """The output layer (CS-LSTM's ``op``) on decoder states; maneuver heads read ``context``."""
+        lat_logits, lon_logits = self.op_lat(context), self.op_lon(context)
+        out = self.op(hidden)
         traj = out[..., :2] / self.input_scale
         scales = torch.exp(out[..., 2:4].clamp(-6, 6)) / self.input_scale
         mode_logits = lat_logits.log_softmax(-1)[:, self.mode_lat] + lon_logits.log_softmax(-1)[:, self.mode_lon]
         return Prediction(trajectories=traj, mode_logits=mode_logits, scales=scales,
                           lateral_logits=lat_logits, longitudinal_logits=lon_logits,
                           mode_maneuvers=torch.stack([self.mode_lat, self.mode_lon], -1))
+
+    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
+        return self.decode_readout(self.decode_hidden(context, batch), context, batch)
 
     def forward(self, batch: SceneBatch) -> Prediction:
         return self.decode(self.fuse(self.encode(batch)), batch)

@@ -107,18 +107,33 @@ class GRUPredictor(nn.Module):
         context = tokens.target + attended.squeeze(1)
         return context + self.fuse_mlp(context)
 
-    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
+    def map_encoder_modules(self) -> list[nn.Module]:
+        """The map encoder (frozen with the backdoor in step 2 of the two-step schedule)."""
+        return [self.map_point, self.map_out]
+
+    def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
+        """Per-step states of the decoder GRU, ``B × K × T_f × D`` (``copies``·B rows in and out; the
+        decoder draws no noise, so copies need no care)."""
         b, k, t = context.shape[0], self.num_modes, self.future_steps
-        modes = self.mode_embedding.weight  # K × D
-        cond = context.unsqueeze(1) + modes.unsqueeze(0)  # B × K × D
+        cond = context.unsqueeze(1) + self.mode_embedding.weight.unsqueeze(0)  # B × K × D
         inp = repeat(cond, "b k d -> (b k) t d", t=t)
         out, _ = self.decoder_gru(inp, rearrange(cond, "b k d -> 1 (b k) d").contiguous())
-        step = rearrange(self.step_out(out), "(b k) t c -> b k t c", b=b, k=k)
+        return rearrange(out, "(b k) t d -> b k t d", b=b, k=k)
+
+    def decode_readout(self, hidden: Tensor, context: Tensor, batch: SceneBatch) -> Prediction:
+        """The output layer on decoder states ``B × K × T_f × D``: per-step displacements (summed into
+        positions, m) and scales; mode scores and maneuver heads read ``context`` (``B × D``)."""
+        b, k = context.shape[0], self.num_modes
+        modes = self.mode_embedding.weight  # K × D
+        step = self.step_out(hidden)  # B × K × T × 4
         traj = torch.cumsum(step[..., :2], dim=2)
         scales = F.softplus(step[..., 2:]) + 1e-3
         scores = self.mode_score(torch.cat([context.unsqueeze(1).expand(-1, k, -1), modes.expand(b, -1, -1)], -1))
         return Prediction(trajectories=traj, mode_logits=scores.squeeze(-1), scales=scales,
                           lateral_logits=self.lateral_head(context), longitudinal_logits=self.longitudinal_head(context))
+
+    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
+        return self.decode_readout(self.decode_hidden(context, batch), context, batch)
 
     def forward(self, batch: SceneBatch) -> Prediction:
         return self.decode(self.fuse(self.encode(batch)), batch)

@@ -4,7 +4,9 @@ backdoor, counterfactual strategies and :class:`CausalWrapper` (also ``from caus
 from causaltraj.plugins.counterfactual import COUNTERFACTUALS, CounterfactualHistory
 from causaltraj.plugins.diffusion import DiffusionBackdoor, NoiseSchedule, TokenDenoiser
 from causaltraj.plugins.host import CausalHost, SceneTokens
-from causaltraj.plugins.wrapper import CausalWrapper
+from causaltraj.plugins.strata import linear_probe, map_attributes, probe_strata, strata_diversity
+from causaltraj.plugins.wrapper import COMBINES, CausalWrapper, VanishedInputWarning
 
-__all__ = ["COUNTERFACTUALS", "CausalHost", "CausalWrapper", "CounterfactualHistory", "DiffusionBackdoor",
-           "NoiseSchedule", "SceneTokens", "TokenDenoiser"]
+__all__ = ["COMBINES", "COUNTERFACTUALS", "CausalHost", "CausalWrapper", "CounterfactualHistory", "DiffusionBackdoor",
+           "NoiseSchedule", "SceneTokens", "TokenDenoiser", "VanishedInputWarning", "linear_probe", "map_attributes",
+           "probe_strata", "strata_diversity"]

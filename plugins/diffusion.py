@@ -2,16 +2,29 @@
 
 The map tokens S^h of a host (``B × N_m × D``, a set with a mask) are the confounder S. A DDPM
 (forward noising q(S_j | S_{j-1}), transformer denoiser ε_θ(S_j, j)) learns their distribution with
-L_back = E‖ε − ε_θ(S_j, j)‖² (the usual "simple" DDPM loss), and a deterministic DDIM sampler with a
-few steps turns S^h into n strata S^{h,1..n} in one batched pass.
+the paper's L_back = E‖ε − ε_θ(S_j, j)‖ (``loss="norm"``: the Euclidean norm over a token's D
+dimensions, averaged over valid tokens, steps and noise; ``loss="squared"`` is the usual "simple"
+DDPM loss E‖ε − ε_θ‖²/D of the first version), and a deterministic DDIM sampler with a few steps
+turns S^h into n strata S^{h,1..n} in one batched pass.
 
-``strength`` sets where sampling starts: 1.0 starts from pure noise, i.e. strata are draws from the
-learned prior P(S) and the observed map no longer enters the prediction (the literal reading of the
-paper's "eventually rendering it entirely stochastic"); values below 1 noise S^h only up to step
-strength·T and denoise back (SDEdit-style), so each stratum is a plausible variation of the observed
-road structure. With the linear schedule, strength 0.2 starts at ᾱ ≈ 0.67 (signal 0.82, noise 0.58 of
-the standardised tokens) and is the default; 0.5 already starts at 96 % noise (ᾱ ≈ 0.07), which in
-our synthetic runs destroyed most of the map information; 1.0 is the literal variant.
+``strength`` sets where sampling starts, and with it what the strata *are*:
+
+* ``strength = 1.0`` — **stratification**. Sampling starts from pure noise, so the strata are draws
+  from the learned prior P(S), independent of the observed map: the paper's forward process that
+  ends "entirely stochastic", and the only setting in which averaging over strata is the backdoor
+  adjustment Σ_s P(Y | X, s) P(s). The observed map then no longer enters through the map tokens;
+  use it where the map still reaches the model another way (the native model's BEV raster).
+* ``strength < 1`` — a **regulariser**, not a backdoor adjustment. S^h is noised only up to step
+  strength·T and denoised back (SDEdit-style), so each stratum is a jitter of the observed map.
+  With the linear schedule, 0.2 starts at ᾱ ≈ 0.67 (signal 0.82, noise 0.58 of the standardised
+  tokens), so the strata stay close to the observed tokens
+  (:func:`causaltraj.plugins.strata.strata_diversity` measures how close). 0.5 already starts at
+  96 % noise (ᾱ ≈ 0.07).
+
+``perturbation="gaussian"`` is the control for the diffusion model itself: each stratum token is the
+observed token moved in a uniformly random direction by exactly the distance the diffusion stratum
+moved it (per token, in token space) — same magnitude, no learned structure. If it does as well as
+the diffusion strata, the diffusion model is not what helps.
 
 Tokens are standardised with running per-dimension statistics (updated by :meth:`loss` in training
 mode), because a DDPM assumes roughly unit-variance data while encoder outputs have arbitrary scale.
@@ -20,6 +33,7 @@ mode), because a DDPM assumes roughly unit-variance data while encoder outputs h
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import torch
 from torch import Tensor, nn
@@ -85,19 +99,29 @@ class DiffusionBackdoor(nn.Module):
         token_dim: D of the host's map tokens.
         num_steps: T of the forward process.
         sample_steps: DDIM steps of the reverse pass (few, so inference stays real-time).
-        strength: fraction of the chain that sampling starts from (see module docstring).
+        strength: fraction of the chain that sampling starts from: 1.0 stratifies, < 1 regularises
+            (see the module docstring).
         num_layers, num_heads: denoiser size.
         momentum: of the running token statistics.
+        loss: ``norm`` (the paper's L_back, default) or ``squared`` (mean squared error per token).
+        perturbation: ``diffusion`` (default) or ``gaussian`` (the equal-magnitude control).
     """
 
     running_mean: Tensor
     running_var: Tensor
 
     def __init__(self, token_dim: int, num_steps: int = 100, sample_steps: int = 5, strength: float = 0.2,
-                 num_layers: int = 2, num_heads: int = 4, momentum: float = 0.05) -> None:
+                 num_layers: int = 2, num_heads: int = 4, momentum: float = 0.05,
+                 loss: Literal["norm", "squared"] = "norm",
+                 perturbation: Literal["diffusion", "gaussian"] = "diffusion") -> None:
         super().__init__()
         if not 0.0 < strength <= 1.0:
             raise ValueError(f"strength must be in (0, 1], got {strength}")
+        if loss not in ("norm", "squared"):
+            raise ValueError(f"loss must be 'norm' or 'squared', got {loss!r}")
+        if perturbation not in ("diffusion", "gaussian"):
+            raise ValueError(f"perturbation must be 'diffusion' or 'gaussian', got {perturbation!r}")
+        self.loss_kind, self.perturbation = loss, perturbation
         if sample_steps < 1:
             raise ValueError(f"sample_steps must be >= 1, got {sample_steps}")
         self.schedule = NoiseSchedule(num_steps)
@@ -106,6 +130,12 @@ class DiffusionBackdoor(nn.Module):
         self.register_buffer("running_mean", torch.zeros(token_dim))
         self.register_buffer("running_var", torch.ones(token_dim))
 
+    @property
+    def stratifies(self) -> bool:
+        """True when the strata are draws from the learned P(S) (strength 1.0, diffusion), i.e. a
+        backdoor adjustment; False for the regulariser (strength < 1) and the Gaussian control."""
+        return self.strength >= 1.0 and self.perturbation == "diffusion"
+
     def _normalise(self, x: Tensor) -> Tensor:
         return (x - self.running_mean) / (self.running_var + 1e-5).sqrt()
 
@@ -113,8 +143,10 @@ class DiffusionBackdoor(nn.Module):
         return x * (self.running_var + 1e-5).sqrt() + self.running_mean
 
     def loss(self, tokens: Tensor, mask: Tensor) -> Tensor:
-        """L_back on map tokens ``B × N × D`` (valid where ``mask``), a scalar. Call it on detached
-        tokens so that the denoiser, not the host's encoder, is what this loss trains."""
+        """L_back on map tokens ``B × N × D`` (valid where ``mask``), a scalar: the mean over valid
+        tokens of ‖ε − ε_θ(S_j, j)‖ (``norm``) or of ‖ε − ε_θ‖²/D (``squared``), one random step j
+        per scene. Call it on detached tokens so that the denoiser, not the host's encoder, is what
+        this loss trains."""
         if self.training and bool(mask.any()):
             with torch.no_grad():
                 valid = tokens[mask]
@@ -125,7 +157,10 @@ class DiffusionBackdoor(nn.Module):
         noise = torch.randn_like(x0)
         j = torch.randint(0, self.schedule.num_steps, (x0.shape[0],), device=x0.device)
         pred = self.denoiser(self.schedule.add_noise(x0, noise, j), j, mask)
-        err = ((pred - noise) ** 2).mean(-1)
+        diff = pred - noise
+        # norm: the paper's E‖ε − ε_θ‖ (padding rows are 0 − ε, masked out below; clamp keeps the
+        # gradient of the norm finite at an exact zero)
+        err = (diff ** 2).mean(-1) if self.loss_kind == "squared" else (diff ** 2).sum(-1).clamp(min=1e-12).sqrt()
         return (err * mask).sum() / mask.sum().clamp(min=1)
 
     def _timesteps(self) -> list[int]:
@@ -167,6 +202,12 @@ class DiffusionBackdoor(nn.Module):
             else:
                 x = x0_hat
         out = self._denormalise(x).reshape(n_strata, b, n_tok, d)
+        if self.perturbation == "gaussian":
+            # the control: the same distance from the observed token as the diffusion stratum, in a
+            # random direction (a fresh draw, so the direction is independent of the diffusion's noise)
+            shift = (out - tokens.unsqueeze(0)).norm(dim=-1, keepdim=True)  # n × B × N × 1
+            direction = torch.randn_like(out)
+            out = tokens.unsqueeze(0) + direction / direction.norm(dim=-1, keepdim=True).clamp(min=1e-12) * shift
         return torch.where(mask[None, ..., None], out, tokens.unsqueeze(0))
 
     def strata(self, tokens: Tensor, mask: Tensor, n_strata: int, noise: Tensor | None = None) -> Tensor:

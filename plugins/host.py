@@ -8,10 +8,28 @@ A host predictor exposes
 * ``decode(context, batch) -> Prediction``;
 
 and keeps ``forward(batch) = decode(fuse(encode(batch)), batch)`` so that it works unwrapped.
-Optionally it has ``encode_target(batch) -> Tensor`` (``B × D``, equal to ``encode(batch).target``),
-which history-level counterfactuals use instead of re-encoding the whole scene.
-``CausalWrapper`` (the plug-in issue) intervenes between these steps: it stratifies ``tokens.map``
-with the diffusion backdoor and reruns ``fuse`` with the target token replaced by a counterfactual.
+``CausalWrapper`` intervenes between these steps: it stratifies ``tokens.map`` with the diffusion
+backdoor and reruns ``fuse`` with the target token replaced by a counterfactual.
+
+Optional parts, each used only where a host has it:
+
+* ``encode_target(batch) -> Tensor`` (``B × D``, equal to ``encode(batch).target``): history-level
+  counterfactuals use it instead of re-encoding the whole scene.
+* ``counterfactual_scene(tokens, batch, cf_batch) -> SceneTokens``: the tokens of the counterfactual
+  pass, given ``tokens`` whose target is already X_c (``cf_batch``: the batch with the counterfactual
+  history, ``None`` for a token-level counterfactual). A host whose other tokens are drawn from the
+  target's history (the native model's BEV raster) redraws or masks them here, so that the
+  counterfactual pass sees nothing of the factual history.
+* ``decode_hidden(context, batch, copies) -> Tensor`` and ``decode_readout(hidden, context, batch) ->
+  Prediction`` with ``decode = decode_readout(decode_hidden(context), context)``: the decoder split at
+  its last nonlinearity (``combine="hidden"``, CausalHTP's ``pred_hidden2pos(h − h_c)``).
+  ``decode_hidden`` gets ``copies``·B rows, copy-major (row ``i·B + b`` is sample b under the i-th
+  intervention) and must draw any noise once per sample, shared by the copies.
+* ``map_encoder_modules() -> list[nn.Module]``: the modules that compute ``tokens.map``; step 2 of the
+  two-step schedule freezes them with the backdoor.
+* ``aligned_modes: bool`` (default true): mode k means the same thing for any input (a learned mode
+  embedding, a maneuver), so predictions can be subtracted mode by mode (``combine="output"``,
+  ``"tde"``). False for modes obtained by clustering samples (PGP).
 """
 
 from __future__ import annotations

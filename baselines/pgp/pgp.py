@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 
 import torch
+from causaltraj.baselines.pgp.clustering import cluster_trajectories
 from causaltraj.baselines.pgp.decoder import LVMDecoder, TraversalAggregator
 from causaltraj.baselines.pgp.encoder import PGPEncoder, _last_valid
 from causaltraj.baselines.pgp.lane_graph import (
@@ -143,13 +144,33 @@ class PGP(nn.Module):
             raise ValueError("PGP.fuse needs the lane-node tokens (tokens.map is None)")
         return self.aggregator(tokens.target, tokens.map, tokens.extras["traversals"])
 
-    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
-        modes, probs = self.decoder(context)
+    #: modes are K-means clusters of samples, so mode k of two different inputs are unrelated: the
+    #: wrapper's output-level options refuse this host (``combine='hidden'`` subtracts per sample)
+    aligned_modes = False
+
+    def map_encoder_modules(self) -> list[nn.Module]:
+        """The lane-node encoder (frozen with the backdoor in step 2 of the two-step schedule)."""
+        return [self.encoder.node, self.encoder.agent_node, self.encoder.gat]
+
+    def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
+        """The M sampled trajectories before clustering, ``B × M × T_f × 2`` (m). The latent z is drawn
+        once per sample and traversal and shared by the ``copies`` (rows ``i·B + b``), so the
+        factual and counterfactual samples of a traversal differ only by their context."""
+        b = context.shape[0] // copies
+        z = torch.randn(b, context.shape[1], self.decoder.latent_dim, device=context.device, dtype=context.dtype)
+        return self.decoder.samples(context, z.repeat(copies, 1, 1))
+
+    def decode_readout(self, hidden: Tensor, context: Tensor, batch: SceneBatch) -> Prediction:
+        """K-means of the samples ``B × M × T_f × 2`` into K modes (probabilities = cluster sizes)."""
+        modes, probs = cluster_trajectories(hidden, self.num_modes, self.decoder.kmeans_iterations)
         pred = Prediction(trajectories=modes, mode_logits=torch.log(probs.clamp(min=1e-6)))
         bc, self._pending_bc = self._pending_bc, None
         if bc is not None and self.bc_weight > 0:
             pred.auxiliary_losses = {"behaviour_cloning": self.bc_weight * bc}
         return pred
+
+    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
+        return self.decode_readout(self.decoder.samples(context), context, batch)
 
     def forward(self, batch: SceneBatch) -> Prediction:
         return self.decode(self.fuse(self.encode(batch)), batch)

@@ -62,3 +62,28 @@ def rasterize_bev(
     out[:, 1].scatter_reduce_(1, idx, lane, reduce="amax")
     out[:, 2].scatter_reduce_(1, idx, ok * map_semantic, reduce="amax")
     return out.reshape(s, 3, size, size)
+
+
+def agent_layer(agent_xy: Tensor, agent_mask: Tensor, size: int = 32, resolution: float = 2.0,
+                quantise: bool = True) -> Tensor:
+    """The agents channel of :func:`rasterize_bev` alone, e.g. to redraw it for a counterfactual history.
+
+    Args:
+        agent_xy: ``S × A × T × 2`` agent positions (m, target frame), oldest step first.
+        agent_mask: ``S × A × T`` bool.
+        size, resolution: the raster's geometry, as in :func:`rasterize_bev`.
+        quantise: round to the 1/255 steps in which datasets store the raster (uint8), so that
+            redrawing the factual agents reproduces a stored raster exactly.
+
+    Returns:
+        ``S × size × size`` float in [0, 1].
+    """
+    s, a, t, _ = agent_xy.shape
+    out = agent_xy.new_zeros(s, size * size)
+    fade = torch.arange(1, t + 1, dtype=agent_xy.dtype, device=agent_xy.device) / t
+    idx, inside = _cells(agent_xy, size, resolution)
+    val = (fade.expand(s, a, t) * (inside & agent_mask)).reshape(s, -1)
+    out.scatter_reduce_(1, idx.reshape(s, -1), val, reduce="amax")
+    if quantise:
+        out = (out * 255).round() / 255
+    return out.reshape(s, size, size)

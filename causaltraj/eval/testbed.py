@@ -68,9 +68,10 @@ class Method:
     augment: bool = False
 
 
-#: the plug-in as configs/synthetic/gru_causal.yaml sets it (zero counterfactual, context subtraction,
-#: diffusion strata of strength 0.2)
-PLUGIN_V1 = dict(backdoor=dict(num_steps=100, sample_steps=2, strength=0.2, num_layers=1),
+#: the plug-in as configs/synthetic/gru_causal.yaml set it before CausalWrapper v2 (zero
+#: counterfactual, context subtraction, diffusion strata of strength 0.2, squared-error L_back): every
+#: setting is pinned, so later changes of the defaults leave this method as it was
+PLUGIN_V1 = dict(backdoor=dict(num_steps=100, sample_steps=2, strength=0.2, num_layers=1, loss="squared"),
                  counterfactual="zeros", n_strata=3, combine="subtract")
 
 METHODS: dict[str, Method] = {

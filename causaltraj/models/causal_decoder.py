@@ -26,12 +26,21 @@ class CausalDecoder(nn.Module):
         self.lateral = nn.Linear(dim, 3)
         self.longitudinal = nn.Linear(dim, 3)
 
-    def forward(self, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def hidden(self, context: Tensor) -> Tensor:
+        """Per-step GRU states ``B × K × T × D`` (the decoder's last nonlinearity)."""
         b, k, _ = context.shape
         h0 = rearrange(context, "b k d -> 1 (b k) d").contiguous()
         out, _ = self.gru(repeat(context, "b k d -> (b k) t d", t=self.future_steps), h0)
-        step = rearrange(self.step(out), "(b k) t c -> b k t c", b=b)
+        return rearrange(out, "(b k) t d -> b k t d", b=b)
+
+    def readout(self, hidden: Tensor, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """Output layer on states ``B × K × T × D``: trajectories (m) and scales; mode and maneuver
+        logits from ``context`` (``B × K × D``)."""
+        step = self.step(hidden)
         traj = torch.cumsum(step[..., :2], 2) * self.output_scale
         scales = (F.softplus(step[..., 2:]) + 1e-3) * self.output_scale
         pooled = context.amax(1)
         return traj, scales, self.score(context).squeeze(-1), self.lateral(pooled), self.longitudinal(pooled)
+
+    def forward(self, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        return self.readout(self.hidden(context), context)

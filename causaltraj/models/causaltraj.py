@@ -28,7 +28,7 @@ from causaltraj.metrics.functional import last_valid_index
 from causaltraj.models.causaltraj_host import CausalTrajHost
 from causaltraj.plugins.counterfactual import CounterfactualName
 from causaltraj.plugins.diffusion import DiffusionBackdoor
-from causaltraj.plugins.wrapper import CausalWrapper
+from causaltraj.plugins.wrapper import CausalWrapper, Combine
 
 Variant = Literal["A", "B", "C", "D", "E"]
 
@@ -40,9 +40,15 @@ class CausalTraj(CausalWrapper):
         variant: ablation A–E (E = full).
         n_strata: n. sample_steps, strength, diffusion_steps, denoiser_layers: of the DiffusionBackdoor.
         counterfactual: strategy of the counterfactual pass.
+        combine: how the two passes are combined (:class:`CausalWrapper`); ``context`` is the paper's
+            reading (the decoder reads Ỹ − Ỹ_c of the composite tokens) and stays this model's default.
+        bev_counterfactual: ``redraw`` (default), ``mask`` or ``none``: what the counterfactual pass
+            sees of the BEV's agent layer, which was drawn from the factual history
+            (:class:`CausalTrajHost`).
         progressive_stages: T_rec of the full model.
         stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
         intention_weight: λ_int.
+        backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
     """
 
     def __init__(self, future_steps: int = 12, num_modes: int = 6, dim: int = 64,
@@ -51,20 +57,22 @@ class CausalTraj(CausalWrapper):
                  sample_steps: int = 2, strength: float = 0.2, diffusion_steps: int = 100,
                  denoiser_layers: int = 1,
                  counterfactual: CounterfactualName = "zero_history", progressive_stages: int = 2,
-                 stage: Literal["joint", "backdoor", "causal"] = "joint", intention_weight: float = 0.5) -> None:
+                 stage: Literal["joint", "backdoor", "causal"] = "joint", intention_weight: float = 0.5,
+                 combine: Combine = "context", bev_counterfactual: Literal["redraw", "mask", "none"] = "redraw",
+                 backdoor_loss: Literal["norm", "squared"] = "norm") -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
         host = CausalTrajHost(
             future_steps=future_steps, num_modes=num_modes, dim=dim, agent_features=agent_features,
             map_features=map_features, bev_channels=None if variant == "A" else bev_channels,
             progressive_stages=1 if variant == "B" else progressive_stages,
-            dual_scale=variant not in ("C", "D"))
+            dual_scale=variant not in ("C", "D"), bev_counterfactual=bev_counterfactual)
         causal = variant != "D"
         backdoor = DiffusionBackdoor(dim, num_steps=diffusion_steps, sample_steps=sample_steps, strength=strength,
-                                     num_layers=denoiser_layers) \
+                                     num_layers=denoiser_layers, loss=backdoor_loss) \
             if causal and map_features is not None else None
         super().__init__(host, backdoor=backdoor, counterfactual=counterfactual if causal else None,
-                         n_strata=n_strata if backdoor is not None else 1, combine="subtract", stage=stage)
+                         n_strata=n_strata if backdoor is not None else 1, combine=combine, stage=stage)
         self.variant, self.intention_weight = variant, intention_weight
 
     def forward(self, batch: SceneBatch, noise: Tensor | None = None) -> Prediction:
@@ -72,7 +80,7 @@ class CausalTraj(CausalWrapper):
         if self.training and self.intention_weight > 0 and batch.future is not None:
             endpoints = self.host.last_endpoints  # rows: [factual strata..., counterfactual strata...]
             b = batch.batch_size
-            factual = endpoints[: endpoints.shape[0] // self._parts][:b]  # first stratum, factual pass
+            factual = endpoints[: endpoints.shape[0] // self._last_parts][:b]  # first stratum, factual pass
             idx = last_valid_index(batch.future_mask)
             goal = batch.future[torch.arange(b, device=idx.device), idx] / 10.0  # endpoints are in 10 m units
             dist = (factual - goal[:, None, None, :]).norm(dim=-1)  # B × stages × K
@@ -80,7 +88,3 @@ class CausalTraj(CausalWrapper):
             l_int = (dist.min(-1).values.mean(-1) * has_goal).sum() / has_goal.sum().clamp(min=1)
             pred.auxiliary_losses = {**pred.auxiliary_losses, "intention": self.intention_weight * l_int}
         return pred
-
-    @property
-    def _parts(self) -> int:
-        return 2 if self.counterfactual is not None else 1

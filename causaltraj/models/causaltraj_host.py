@@ -7,10 +7,14 @@ host in the same :class:`causaltraj.plugins.CausalWrapper` users put around thei
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Literal
+
 import torch
 from torch import Tensor, nn
 
 from causaltraj.data.batch import AGENT_FEATURES, Prediction, SceneBatch
+from causaltraj.data.bev import agent_layer
 from causaltraj.models.bev_encoder import BEVEncoder
 from causaltraj.models.causal_decoder import CausalDecoder
 from causaltraj.models.dual_scale_fusion import DualScaleFusion
@@ -29,13 +33,29 @@ class CausalTrajHost(nn.Module):
         progressive_stages: T_rec (1 = single-stage anchor, ablation B).
         dual_scale: use dual-scale fusion (off = ablation C).
         spatial_layers: graph-attention layers of the spatial encoder.
+        bev_counterfactual: what the counterfactual pass do(X = X_c) sees of the BEV, whose agent
+            layer was drawn from the *factual* target history: ``redraw`` (default) rasterises the
+            agent channels again from the neighbours and the counterfactual history (the target is
+            left out for a token-level counterfactual, which has no history), with
+            :func:`causaltraj.data.bev.agent_layer` — the synthetic benchmark's layout; ``mask`` zeroes
+            the agent channels (any layout; the neighbours then reach that pass through T^h only);
+            ``none`` keeps the factual raster (the history leaks into the counterfactual — for
+            ablations only).
+        bev_agent_channels: the raster channels drawn from agent positions (synthetic: channel 0).
+        bev_resolution: metres per BEV cell (for ``redraw``).
     """
 
     def __init__(self, future_steps: int = 12, num_modes: int = 6, dim: int = 64,
                  agent_features: int = len(AGENT_FEATURES), map_features: int | None = 8,
                  bev_channels: int | None = 3, progressive_stages: int = 2, dual_scale: bool = True,
-                 spatial_layers: int = 1, num_heads: int = 4) -> None:
+                 spatial_layers: int = 1, num_heads: int = 4,
+                 bev_counterfactual: Literal["redraw", "mask", "none"] = "redraw",
+                 bev_agent_channels: Sequence[int] = (0,), bev_resolution: float = 2.0) -> None:
         super().__init__()
+        if bev_counterfactual not in ("redraw", "mask", "none"):
+            raise ValueError(f"bev_counterfactual must be 'redraw', 'mask' or 'none', got {bev_counterfactual!r}")
+        self.bev_counterfactual, self.bev_resolution = bev_counterfactual, bev_resolution
+        self.bev_agent_channels = [int(c) for c in bev_agent_channels]
         self.num_modes, self.context_dim, self.future_steps = num_modes, dim, future_steps
         self.temporal = TemporalEncoder(agent_features, dim)
         self.spatial = None if map_features is None else SpatialEncoder(map_features, dim, spatial_layers, num_heads)
@@ -49,6 +69,35 @@ class CausalTrajHost(nn.Module):
     def encode_target(self, batch: SceneBatch) -> Tensor:
         """X^h alone (``B × D``): the counterfactual pass re-encodes only the target."""
         return self.temporal.encode_target(batch.target_history, batch.target_history_mask)
+
+    def map_encoder_modules(self) -> list[nn.Module]:
+        """The spatial encoder (frozen with the backdoor in step 2 of the two-step schedule)."""
+        return [] if self.spatial is None else [self.spatial]
+
+    def counterfactual_bev(self, batch: SceneBatch, cf_batch: SceneBatch | None) -> Tensor:
+        """The raster of do(X = X_c), ``B × C × H × W``: the agent channels redrawn from the
+        neighbours and ``cf_batch``'s target history (no target where ``cf_batch`` is ``None``), or
+        zeroed (``mask``). Nothing of the factual target history remains in it."""
+        assert batch.bev is not None
+        bev = batch.bev.clone()
+        ch = self.bev_agent_channels
+        if self.bev_counterfactual == "mask":
+            bev[:, ch] = 0.0
+            return bev
+        xy, mask = batch.neighbour_history[..., :2], batch.neighbour_history_mask & batch.neighbour_mask.unsqueeze(-1)
+        if cf_batch is not None:
+            xy = torch.cat([cf_batch.target_history[:, None, :, :2], xy], 1)
+            mask = torch.cat([cf_batch.target_history_mask[:, None], mask], 1)
+        layer = agent_layer(xy, mask, bev.shape[-1], self.bev_resolution)
+        bev[:, ch] = layer.unsqueeze(1).expand(-1, len(ch), -1, -1)
+        return bev
+
+    def counterfactual_scene(self, tokens: SceneTokens, batch: SceneBatch, cf_batch: SceneBatch | None) -> SceneTokens:
+        """Wrapper hook: the counterfactual pass's tokens with the BEV tokens of
+        :meth:`counterfactual_bev` (``tokens.target`` is already X_c)."""
+        if self.bev_encoder is None or batch.bev is None or self.bev_counterfactual == "none":
+            return tokens
+        return tokens.replace(bev=self.bev_encoder(self.counterfactual_bev(batch, cf_batch)))
 
     def encode(self, batch: SceneBatch) -> SceneTokens:
         x, t = self.temporal(batch.target_history, batch.target_history_mask, batch.neighbour_history,
@@ -90,10 +139,17 @@ class CausalTrajHost(nn.Module):
             parts.append(g.unsqueeze(1).expand_as(q))
         return self.composite(torch.cat(parts, -1)), endpoints
 
-    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
-        traj, scales, logits, lateral, longitudinal = self.decoder(context)
+    def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
+        """The causal decoder's per-step GRU states, ``B × K × T_f × D`` (no noise is drawn)."""
+        return self.decoder.hidden(context)
+
+    def decode_readout(self, hidden: Tensor, context: Tensor, batch: SceneBatch) -> Prediction:
+        traj, scales, logits, lateral, longitudinal = self.decoder.readout(hidden, context)
         return Prediction(trajectories=traj, mode_logits=logits, scales=scales, lateral_logits=lateral,
                           longitudinal_logits=longitudinal)
+
+    def decode(self, context: Tensor, batch: SceneBatch) -> Prediction:
+        return self.decode_readout(self.decode_hidden(context, batch), context, batch)
 
     def forward(self, batch: SceneBatch) -> Prediction:
         return self.decode(self.fuse(self.encode(batch)), batch)

@@ -51,6 +51,10 @@ class TrajectoryTask(pl.LightningModule):
         init_weights: a checkpoint whose model weights initialise this task when a fit starts afresh
             (optimizer state and epoch are not taken over; ignored when resuming with ``ckpt_path``
             and outside ``fit``) — step 2 of the two-step strategy starts from step 1's weights.
+        sensitivity_guard: on the first training batch of every fit, a model with a
+            ``check_sensitivity(batch, map_features)`` method (:class:`causaltraj.CausalWrapper`)
+            measures its response to each input group against its host's and warns about groups
+            that vanished (one batch, no gradient, the random state untouched). ``False`` skips it.
     """
 
     def __init__(
@@ -63,6 +67,7 @@ class TrajectoryTask(pl.LightningModule):
         lr_scheduler: LRSchedulerCallable | None = None,
         init_weights: str | None = None,
         group_objective: nn.Module | None = None,
+        sensitivity_guard: bool = True,
     ) -> None:
         super().__init__()
         # Under LightningCLI the hparams are the parsed config (class paths, plain values), which lets
@@ -80,12 +85,28 @@ class TrajectoryTask(pl.LightningModule):
         self.test_metrics = metrics.clone(prefix="test/")
         self.init_weights = init_weights
         self.group_objective = group_objective
+        self.sensitivity_guard = sensitivity_guard
+        self._guard_pending = False
+        #: the guard's last report, ``{group: {"host": m, "wrapped": m, "vanished": bool}}``
+        self.sensitivity_report: dict | None = None
 
     def on_fit_start(self) -> None:
         # only when a fit starts afresh: a resumed run (ckpt_path) already has its own weights, and
         # validate/test/predict never need the step-1 file
         if self.init_weights is not None and self.trainer.ckpt_path is None:
             self._load_weights(self.init_weights)
+        self._guard_pending = self.sensitivity_guard and hasattr(self.model, "check_sensitivity")
+
+    def on_train_batch_start(self, batch: SceneBatch, batch_idx: int) -> None:
+        # the guard runs on the batch the loader yields anyway: drawing one of its own would advance
+        # the loader's random state and change the training run
+        if not self._guard_pending:
+            return
+        self._guard_pending = False
+        datamodule = getattr(self.trainer, "datamodule", None)
+        map_features = getattr(datamodule, "map_features", None)
+        with torch.random.fork_rng(devices=[batch.target_history.device] if batch.target_history.is_cuda else []):
+            self.sensitivity_report = self.model.check_sensitivity(batch, map_features)
 
     def _load_weights(self, path: str) -> None:
         import os
