@@ -14,6 +14,9 @@ turns S^h into n strata S^{h,1..n} in one batched pass.
   ends "entirely stochastic", and the only setting in which averaging over strata is the backdoor
   adjustment Σ_s P(Y | X, s) P(s). The observed map then no longer enters through the map tokens;
   use it where the map still reaches the model another way (the native model's BEV raster).
+  Deterministic DDIM from pure noise needs many steps: with few, it collapses the samples towards
+  the mean token even with an exact denoiser (``tests/plugins/test_diffusion.py`` measures this),
+  so give this mode ``sample_steps`` ≥ 20.
 * ``strength < 1`` — a **regulariser**, not a backdoor adjustment. S^h is noised only up to step
   strength·T and denoised back (SDEdit-style), so each stratum is a jitter of the observed map.
   With the linear schedule, 0.2 starts at ᾱ ≈ 0.67 (signal 0.82, noise 0.58 of the standardised
@@ -105,6 +108,10 @@ class DiffusionBackdoor(nn.Module):
         momentum: of the running token statistics.
         loss: ``norm`` (the paper's L_back, default) or ``squared`` (mean squared error per token).
         perturbation: ``diffusion`` (default) or ``gaussian`` (the equal-magnitude control).
+        clip_denoised: each DDIM step's estimate of the clean tokens is clipped to ± this many
+            standard deviations of the running token statistics (``None``: no clip, the first
+            version). Without it, sampling from pure noise divides the denoiser's error by √ᾱ_T
+            (≈ 5e-3 for 100 steps) and the strata explode.
     """
 
     running_mean: Tensor
@@ -113,7 +120,8 @@ class DiffusionBackdoor(nn.Module):
     def __init__(self, token_dim: int, num_steps: int = 100, sample_steps: int = 5, strength: float = 0.2,
                  num_layers: int = 2, num_heads: int = 4, momentum: float = 0.05,
                  loss: Literal["norm", "squared"] = "norm",
-                 perturbation: Literal["diffusion", "gaussian"] = "diffusion") -> None:
+                 perturbation: Literal["diffusion", "gaussian"] = "diffusion",
+                 clip_denoised: float | None = 4.0) -> None:
         super().__init__()
         if not 0.0 < strength <= 1.0:
             raise ValueError(f"strength must be in (0, 1], got {strength}")
@@ -121,7 +129,7 @@ class DiffusionBackdoor(nn.Module):
             raise ValueError(f"loss must be 'norm' or 'squared', got {loss!r}")
         if perturbation not in ("diffusion", "gaussian"):
             raise ValueError(f"perturbation must be 'diffusion' or 'gaussian', got {perturbation!r}")
-        self.loss_kind, self.perturbation = loss, perturbation
+        self.loss_kind, self.perturbation, self.clip_denoised = loss, perturbation, clip_denoised
         if sample_steps < 1:
             raise ValueError(f"sample_steps must be >= 1, got {sample_steps}")
         self.schedule = NoiseSchedule(num_steps)
@@ -196,6 +204,10 @@ class DiffusionBackdoor(nn.Module):
             eps = self.denoiser(x, j, flat_mask)
             a_t = abar[step]
             x0_hat = (x - (1 - a_t).sqrt() * eps) / a_t.sqrt()
+            if self.clip_denoised is not None:
+                # near pure noise 1/√ᾱ is in the hundreds and amplifies any error of ε_θ: the usual
+                # DDIM remedy, a clip of the predicted clean sample (here in standardised units)
+                x0_hat = x0_hat.clamp(-self.clip_denoised, self.clip_denoised)
             if k + 1 < len(steps):
                 a_next = abar[steps[k + 1]]
                 x = a_next.sqrt() * x0_hat + (1 - a_next).sqrt() * eps

@@ -381,12 +381,17 @@ class CausalWrapper(nn.Module):
         report: dict[str, dict[str, float | bool]] = {}
         for name in interventions:
             h, w = host[name]["all_modes"], wrapped[name]["all_modes"]
-            vanished = h > min_effect and w < vanish_ratio * h
-            report[name] = {"host": h, "wrapped": w, "vanished": vanished}
-            if vanished and warn:
-                warnings.warn(f"CausalWrapper: the wrapped model no longer responds to {name!r}: removing it moves "
-                              f"{type(self.host).__name__}'s prediction by {h:.3g} m but the wrapped one by "
-                              f"{w:.3g} m. {self._vanish_reason(name)}", VanishedInputWarning, stacklevel=2)
+            report[name] = {"host": h, "wrapped": w, "vanished": h > min_effect and w < vanish_ratio * h}
+        gone = [name for name, r in report.items() if r["vanished"]]
+        if gone and warn:
+            by_reason: dict[str, list[str]] = {}
+            for name in gone:
+                by_reason.setdefault(self._vanish_reason(name), []).append(
+                    f"{name!r} (host {report[name]['host']:.3g} m, wrapped {report[name]['wrapped']:.3g} m)")
+            lines = [f"{', '.join(groups)}: {reason}" for reason, groups in by_reason.items()]
+            warnings.warn(f"CausalWrapper around {type(self.host).__name__}: the wrapped model no longer responds to "
+                          "input groups its host uses (mean displacement when the group is removed): "
+                          + " ".join(lines), VanishedInputWarning, stacklevel=2)
         return report
 
     def _vanish_reason(self, group: str) -> str:

@@ -71,7 +71,8 @@ class Method:
 #: the plug-in as configs/synthetic/gru_causal.yaml set it before CausalWrapper v2 (zero
 #: counterfactual, context subtraction, diffusion strata of strength 0.2, squared-error L_back): every
 #: setting is pinned, so later changes of the defaults leave this method as it was
-PLUGIN_V1 = dict(backdoor=dict(num_steps=100, sample_steps=2, strength=0.2, num_layers=1, loss="squared"),
+PLUGIN_V1 = dict(backdoor=dict(num_steps=100, sample_steps=2, strength=0.2, num_layers=1, loss="squared",
+                               clip_denoised=None),
                  counterfactual="zeros", n_strata=3, combine="subtract")
 
 METHODS: dict[str, Method] = {

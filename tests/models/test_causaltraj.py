@@ -50,39 +50,71 @@ def test_variant_d_is_exactly_the_plain_host_path(synthetic_batch):
     assert torch.equal(a.trajectories, b.trajectories)
 
 
-def test_strata_average_equals_the_explicit_mean_and_counterfactual_ignores_history(synthetic_batch):
-    model = small(n_strata=3).eval()
-    tokens = model.host.encode(synthetic_batch)
-    noise = torch.randn(3, *tokens.map.shape, generator=torch.Generator().manual_seed(1))
-    with torch.no_grad():
-        factual, counterfactual, tokens = model.contexts(synthetic_batch, noise)
-        strata = model.backdoor.sample(tokens.map, tokens.map_mask, 3, noise)
-        explicit = torch.stack([model.host.fuse(tokens.replace(map=strata[i])) for i in range(3)]).mean(0)
-        other = synthetic_batch.replace(target_history=synthetic_batch.target_history.flip(1) * 2)
-        _, counterfactual_other, _ = model.contexts(other, noise)
-    assert factual.shape == (16, 6, 32) and torch.allclose(factual, explicit, atol=1e-5)
-    assert torch.allclose(counterfactual, counterfactual_other, atol=1e-6)
+def with_history(batch, new_history):
+    """``batch`` with another target history and the BEV's agent layer drawn again for it, as the
+    dataset would have drawn it (neighbours unchanged)."""
+    from causaltraj.data.bev import agent_layer
+
+    xy = torch.cat([new_history[:, None, :, :2], batch.neighbour_history[..., :2]], 1)
+    mask = torch.cat([batch.target_history_mask[:, None],
+                      batch.neighbour_history_mask & batch.neighbour_mask.unsqueeze(-1)], 1)
+    bev = batch.bev.clone()
+    bev[:, 0] = agent_layer(xy, mask, bev.shape[-1], 2.0)
+    return batch.replace(target_history=new_history, bev=bev)
 
 
-def test_step_two_freezes_the_backdoor_and_trains_everything_else(synthetic_batch):
+def test_redrawing_the_factual_history_reproduces_the_datasets_raster(synthetic_batch):
+    redrawn = with_history(synthetic_batch, synthetic_batch.target_history)
+    assert torch.equal(redrawn.bev, synthetic_batch.bev)
+
+
+@pytest.mark.parametrize("counterfactual", ["zero_history", "zeros"])
+def test_the_counterfactual_branch_does_not_see_the_factual_history(synthetic_batch, counterfactual):
+    # change the history *and* the BEV's target layer with it: the counterfactual branch's output must
+    # not move (the factual one must); with the factual raster kept (the first version's leak) it moves
+    other = with_history(synthetic_batch, synthetic_batch.target_history.flip(1) * 2)
+    assert not torch.equal(other.bev, synthetic_batch.bev)
+
+    def branches(model):
+        model.eval()
+        tokens = model.host.encode(synthetic_batch)
+        noise = torch.randn(2, *tokens.map.shape, generator=torch.Generator().manual_seed(1))
+        with torch.no_grad():
+            (f1, c1, _), (f2, c2, _) = (model.contexts(b, noise) for b in (synthetic_batch, other))
+            out = [model.host.decode(c, synthetic_batch).trajectories for c in (c1, c2)]
+        return f1, f2, out
+
+    f1, f2, (y1, y2) = branches(small(counterfactual=counterfactual))
+    assert torch.allclose(y1, y2, atol=1e-5) and not torch.allclose(f1, f2, atol=1e-3)
+    _, _, (y1, y2) = branches(small(counterfactual=counterfactual, bev_counterfactual="none"))
+    assert not torch.allclose(y1, y2, atol=1e-3)
+    _, _, (y1, y2) = branches(small(counterfactual=counterfactual, bev_counterfactual="mask"))
+    assert torch.allclose(y1, y2, atol=1e-5)
+
+
+def test_step_two_freezes_the_backdoor_with_the_spatial_encoder_and_trains_everything_else(synthetic_batch):
     step1 = small(stage="backdoor").train()
     pred = step1(synthetic_batch)
     assert {"backdoor", "intention"} <= set(pred.auxiliary_losses)
     step2 = small(stage="causal")
     step2.load_state_dict(step1.state_dict())
-    before = {k: v.clone() for k, v in step2.backdoor.state_dict().items()}
+    frozen = {**{f"backdoor.{k}": v.clone() for k, v in step2.backdoor.state_dict().items()},
+              **{f"spatial.{k}": v.clone() for k, v in step2.host.spatial.state_dict().items()}}
     step2.train()
-    opt = torch.optim.SGD([p for p in step2.parameters() if p.requires_grad], lr=0.1)
+    opt = torch.optim.AdamW([p for p in step2.parameters() if p.requires_grad], lr=0.1)
     loss_fn = TrajectoryLoss()
     pred = step2(synthetic_batch)
     assert "backdoor" not in pred.auxiliary_losses
     loss_fn(pred, synthetic_batch)["loss"].backward()
     opt.step()
-    after = step2.backdoor.state_dict()
-    # parameters unchanged; the running token statistics are not updated in step 2 either
-    assert all(torch.equal(before[k], after[k]) for k in before)
+    after = {**{f"backdoor.{k}": v for k, v in step2.backdoor.state_dict().items()},
+             **{f"spatial.{k}": v for k, v in step2.host.spatial.state_dict().items()}}
+    # the denoiser, its running token statistics and the encoder whose tokens it was trained on stay
+    # as step 1 left them: the frozen denoiser keeps seeing the token distribution it learned
+    assert all(torch.equal(frozen[k], after[k]) for k in frozen)
+    assert not any(p.requires_grad for p in [*step2.backdoor.parameters(), *step2.host.spatial.parameters()])
     no_grad = [n for n, p in step2.named_parameters() if p.requires_grad and (p.grad is None or p.grad.abs().sum() == 0)]
-    assert no_grad == [] and not any(p.requires_grad for p in step2.backdoor.parameters())
+    assert no_grad == []
 
 
 def test_missing_modalities_are_clear_errors(synthetic_batch):

@@ -1,17 +1,19 @@
-"""The README's "your own model in 30 lines": a user-defined host, wrapped and trained."""
+"""The README's "Wrap your own predictor": a user-defined host, wrapped, trained, and still reading its map."""
 
 import lightning.pytorch as pl
+import pytest
 import torch
 from torch import nn
 
 from causaltraj import CausalWrapper, Prediction, SceneBatch
 from causaltraj.data import SyntheticDataModule
-from causaltraj.plugins import DiffusionBackdoor, SceneTokens
+from causaltraj.data.synthetic import MAP_FEATURES
+from causaltraj.plugins import DiffusionBackdoor, SceneTokens, VanishedInputWarning
 from causaltraj.tasks import TrajectoryTask
 
 
 class TinyPredictor(nn.Module):
-    """MLP encoders, mean-pooled context, K straight-line-ish modes."""
+    """MLP encoders, mean-pooled context, K straight-line-ish modes (the README's model, verbatim)."""
 
     num_modes, context_dim = 3, 32
 
@@ -41,15 +43,40 @@ class TinyPredictor(nn.Module):
         return self.decode(self.fuse(self.encode(batch)), batch)
 
 
-def test_user_defined_host_trains_wrapped():
-    torch.manual_seed(0)
-    model = CausalWrapper(TinyPredictor(), backdoor=DiffusionBackdoor(32, sample_steps=2), n_strata=2)
+def _fit(model, dm, epochs):
     task = TrajectoryTask(model, optimizer=lambda p: torch.optim.Adam(p, lr=3e-3))
+    pl.Trainer(max_epochs=epochs, accelerator="cpu", logger=False, enable_checkpointing=False,
+               enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0).fit(task, datamodule=dm)
+    return task
+
+
+def test_readme_example_trains_calibrates_and_still_depends_on_its_map():
+    torch.manual_seed(0)
+    # the README's line, then its calibration step
+    model = CausalWrapper(TinyPredictor(), backdoor=DiffusionBackdoor(32, sample_steps=2), n_strata=2)
     dm = SyntheticDataModule(num_train=64, num_val=32, num_test=32, batch_size=16)
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
+    task = TrajectoryTask(model)
     before = task.loss_fn(task(batch), batch)["l0"].item()
-    pl.Trainer(max_epochs=8, accelerator="cpu", logger=False, enable_checkpointing=False,
-               enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0).fit(task, datamodule=dm)
+    _fit(model, dm, 6)
     after = task.loss_fn(task(batch), batch)["l0"].item()
     assert after < 0.8 * before
+    scores = model.calibrate_tde(dm.val_dataloader())
+    assert set(scores) == {0.0, 0.25, 0.5, 0.75, 1.0} and model.tde_alpha == min(scores, key=scores.get)
+    # the map must survive even the full counterfactual effect (α = 1): the decoder's ReLU keeps the
+    # map's interaction with the target, which context subtraction cancels exactly (next test)
+    for alpha in (model.tde_alpha, 1.0):
+        model.tde_alpha = alpha
+        report = model.check_sensitivity(batch, MAP_FEATURES, warn=False)
+        assert report["map"]["wrapped"] > 0.1 * report["map"]["host"] > 0, (alpha, report["map"])
+
+
+def test_context_subtraction_cancels_the_readme_models_map_and_the_guard_says_so(synthetic_batch):
+    torch.manual_seed(0)
+    model = CausalWrapper(TinyPredictor(), combine="context")
+    with pytest.warns(VanishedInputWarning, match=r"'map' \(host .* m, wrapped .* m\).*combine='context'"):
+        report = model.check_sensitivity(synthetic_batch, MAP_FEATURES)
+    assert report["map"]["vanished"] and report["map"]["wrapped"] < 1e-4 < report["map"]["host"]
+    assert not report["history"]["vanished"]  # the target token is what survives
+    assert report["neighbours"]["host"] == 0 and not report["neighbours"]["vanished"]  # never used: no warning

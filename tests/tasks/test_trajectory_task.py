@@ -79,3 +79,38 @@ def test_predict_returns_global_coordinates():
     rot = torch.stack([torch.stack([heading.cos(), -heading.sin()], -1), torch.stack([heading.sin(), heading.cos()], -1)], -2)
     expected = torch.einsum("bij,btj->bti", rot, local) + origin[:, None]
     assert torch.allclose(first["trajectories_global"][:, 0], expected, atol=1e-3)
+
+
+def _guarded_fit(guard: bool, combine: str):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "plugins"))
+    from test_own_predictor import TinyPredictor
+
+    from causaltraj import CausalWrapper
+    from causaltraj.plugins import DiffusionBackdoor
+
+    pl.seed_everything(0, verbose=False)
+    model = CausalWrapper(TinyPredictor(), backdoor=DiffusionBackdoor(32, sample_steps=2), n_strata=2, combine=combine)
+    task = TrajectoryTask(model, sensitivity_guard=guard, optimizer=lambda p: torch.optim.Adam(p, lr=3e-3))
+    trainer(max_steps=3, limit_val_batches=0).fit(task, datamodule=small_dm())
+    return task
+
+
+def test_the_guard_warns_at_fit_start_when_the_wrapper_cancels_an_input():
+    from causaltraj.plugins import VanishedInputWarning
+
+    with pytest.warns(VanishedInputWarning, match="'map: crosswalks'"):  # map attributes named by the datamodule
+        task = _guarded_fit(True, "context")
+    assert task.sensitivity_report["map"]["vanished"]
+    assert _guarded_fit(False, "context").sensitivity_report is None
+
+
+def test_the_guard_changes_nothing_about_training():
+    # it measures on the first batch the loader yields, without gradient, and restores the random
+    # state (the strata draw numbers): the trained weights are bit-identical with and without it
+    a, b = _guarded_fit(True, "output"), _guarded_fit(False, "output")
+    assert a.sensitivity_report is not None and not a.sensitivity_report["map"]["vanished"]
+    sa, sb = a.model.state_dict(), b.model.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
