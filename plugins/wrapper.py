@@ -55,6 +55,7 @@ with its host's and warns when a group the host uses has vanished.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Literal
@@ -124,18 +125,12 @@ class CausalWrapper(nn.Module):
             raise ValueError(f"combine='hidden' needs {type(host).__name__}.decode_hidden(context, batch, copies) "
                              "and decode_readout(hidden, context, batch) (causaltraj.plugins.host); use "
                              "combine='output' or 'tde' for a host without them")
-        if stage not in ("joint", "backdoor", "causal"):
-            raise ValueError(f"stage must be 'joint', 'backdoor' or 'causal', got {stage!r}")
         self.host, self.backdoor, self.n_strata = host, backdoor, n_strata
         self.counterfactual = None if counterfactual is None else CounterfactualHistory(counterfactual)
-        self.combine, self.backdoor_weight, self.stage = combine, backdoor_weight, stage
+        self.combine, self.backdoor_weight = combine, backdoor_weight
         self.tde_alpha, self.reference_momentum = float(tde_alpha), reference_momentum
         self.register_buffer("reference_context", torch.zeros(0))
-        if stage == "causal":
-            if backdoor is not None:
-                backdoor.requires_grad_(False)
-                for module in self._map_encoder_modules():
-                    module.requires_grad_(False)
+        self.set_stage(stage)
         self.combiner: nn.Module | None = None
         if combine == "learned":
             d = host.context_dim
@@ -155,6 +150,19 @@ class CausalWrapper(nn.Module):
     @property
     def _strata_in_use(self) -> int:
         return self.n_strata if self.backdoor is not None and self.stage != "backdoor" else 1
+
+    def set_stage(self, stage: Stage) -> None:
+        """Switch the two-step schedule's stage in place (step 1 → step 2 within one process): in
+        ``causal`` the backdoor and the host's map encoder are frozen (``requires_grad`` off); in the
+        other stages they train. Build a fresh optimizer after switching."""
+        if stage not in ("joint", "backdoor", "causal"):
+            raise ValueError(f"stage must be 'joint', 'backdoor' or 'causal', got {stage!r}")
+        self.stage = stage
+        if self.backdoor is not None:
+            trainable = stage != "causal"
+            self.backdoor.requires_grad_(trainable)
+            for module in self._map_encoder_modules():
+                module.requires_grad_(trainable)
 
     def _map_encoder_modules(self) -> list[nn.Module]:
         hook = getattr(self.host, "map_encoder_modules", None)
@@ -197,9 +205,13 @@ class CausalWrapper(nn.Module):
         n = self._strata_in_use
         parts = [stratified]
         if self.counterfactual is not None and with_counterfactual:
-            cf = self._counterfactual_tokens(tokens, batch).repeat(n)
-            # the same strata in both passes: only what do(X = X_c) changes differs
-            parts.append(cf.replace(map=stratified.map, map_mask=stratified.map_mask))
+            cf = self._counterfactual_tokens(tokens, batch)
+            # the factual stratified tokens with only what do(X = X_c) changed replaced: the same
+            # strata in both passes (and the same autograd graph as before the BEV hook existed)
+            changed = {f.name: getattr(cf, f.name).repeat(n, *([1] * (getattr(cf, f.name).dim() - 1)))
+                       for f in dataclasses.fields(SceneTokens) if f.name not in ("extras", "map", "map_mask")
+                       and getattr(cf, f.name) is not getattr(tokens, f.name) and getattr(cf, f.name) is not None}
+            parts.append(stratified.replace(**changed))
         self._last_parts = len(parts)
         fused = self.host.fuse(parts[0] if len(parts) == 1 else SceneTokens.concatenate(parts))
         fused = fused.reshape(len(parts), n, b, *fused.shape[1:])  # contexts may be B × D or B × K × D

@@ -58,6 +58,12 @@ class Method:
     * ``train_on``: ``train`` (the pair's training domain) or ``test`` (the in-domain oracle).
     * ``see_cause``: the crossing pedestrian is never occluded, in training and test (cause oracle).
     * ``augment``: train on scenes whose planted attribute is resampled independently of its cause.
+    * ``two_step``: the paper's schedule — the first half of the epochs in ``stage="backdoor"`` (the
+      host on its own map tokens, L_back trains the denoiser), the rest in ``stage="causal"`` (backdoor
+      and map encoder frozen, strata in use), with a fresh optimizer and schedule for each step.
+
+    A wrapper with ``combine="tde"`` has its α chosen on the validation split after training
+    (:meth:`causaltraj.plugins.CausalWrapper.calibrate_tde`, minADE_k with k = the testbed's modes).
     """
 
     description: str
@@ -66,6 +72,7 @@ class Method:
     train_on: str = "train"
     see_cause: bool = False
     augment: bool = False
+    two_step: bool = False
 
 
 #: the plug-in as configs/synthetic/gru_causal.yaml set it before CausalWrapper v2 (zero
@@ -84,6 +91,55 @@ METHODS: dict[str, Method] = {
     "oracle": Method("in-domain oracle: trained on the test domain", train_on="test"),
     "cause_oracle": Method("cause oracle: the crossing pedestrian always visible", see_cause=True),
 }
+
+# ---- CausalWrapper v2: one method per mechanism and option (added after the sweep of the methods
+# above started; those keep their meaning). Every wrapper setting that matters is spelled out.
+_JITTER = dict(num_steps=100, sample_steps=2, strength=0.2, num_layers=1)  # the regulariser (v1's strata)
+_STRATA = dict(num_steps=100, sample_steps=20, strength=1.0, num_layers=1)  # draws from P(S): needs many steps
+_ZEROS = dict(counterfactual="zeros")
+_TDE_ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
+METHODS.update({
+    "backdoor_only": Method("backdoor alone: 3 diffusion strata of strength 0.2 (a regulariser), no counterfactual",
+                            wrapper=dict(backdoor=_JITTER, counterfactual=None, n_strata=3)),
+    "backdoor_strata": Method("backdoor alone: 3 strata drawn from pure noise (strength 1.0, 20 DDIM steps), "
+                              "no counterfactual", wrapper=dict(backdoor=_STRATA, counterfactual=None, n_strata=3)),
+    "backdoor_gaussian": Method("control of backdoor_only: each map token moved as far as the diffusion stratum "
+                                "would move it, in a random direction",
+                                wrapper=dict(backdoor={**_JITTER, "perturbation": "gaussian"}, counterfactual=None,
+                                             n_strata=3)),
+    "strata_gaussian": Method("control of backdoor_strata: Gaussian moves of the strata's size around the observed map",
+                              wrapper=dict(backdoor={**_STRATA, "perturbation": "gaussian"}, counterfactual=None,
+                                           n_strata=3)),
+    "two_step_strata": Method("backdoor_strata trained in the paper's two steps (epochs split in half)",
+                              wrapper=dict(backdoor=_STRATA, counterfactual=None, n_strata=3), two_step=True),
+    "counterfactual_context": Method("counterfactual alone: zero target token, decode(Ỹ − Ỹ_c)",
+                                     wrapper=dict(**_ZEROS, combine="context")),
+    "counterfactual_learned": Method("counterfactual alone: zero target token, decode(Ỹ − Ỹ_c + MLP([Ỹ, Ỹ_c]))",
+                                     wrapper=dict(**_ZEROS, combine="learned")),
+    "counterfactual_output": Method("counterfactual alone: zero target token, decode(Ỹ) − decode(Ỹ_c) + decode(Ȳ_c), "
+                                    "trained through", wrapper=dict(**_ZEROS, combine="output")),
+    "counterfactual_hidden": Method("counterfactual alone: zero target token, readout(h − h_c) on the decoder states "
+                                    "(CausalHTP)", wrapper=dict(**_ZEROS, combine="hidden")),
+    "tde": Method("counterfactual alone as TDE: factual training, at test Y_f − α(Y_c − Y_ref), α on validation",
+                  wrapper=dict(**_ZEROS, combine="tde")),
+    "tde_mean_history": Method("tde with the running mean training history (an average agent) as X_c",
+                               wrapper=dict(counterfactual="mean_history", combine="tde")),
+    "both_output": Method("backdoor_only + counterfactual_output", wrapper=dict(backdoor=_JITTER, n_strata=3, **_ZEROS,
+                                                                                 combine="output")),
+    "both_hidden": Method("backdoor_only + counterfactual_hidden", wrapper=dict(backdoor=_JITTER, n_strata=3, **_ZEROS,
+                                                                                 combine="hidden")),
+    "both_tde": Method("backdoor_only + tde", wrapper=dict(backdoor=_JITTER, n_strata=3, **_ZEROS, combine="tde")),
+    "both_strata_output": Method("backdoor_strata + counterfactual_output",
+                                 wrapper=dict(backdoor=_STRATA, n_strata=3, **_ZEROS, combine="output")),
+    "both_strata_tde": Method("backdoor_strata + tde", wrapper=dict(backdoor=_STRATA, n_strata=3, **_ZEROS,
+                                                                    combine="tde")),
+})
+
+#: hosts the testbed can wrap (``--host``): ``gru`` (the default, the sweep's), ``cslstm`` (no map
+#: tokens: backdoor methods do not apply), ``pgp`` (lane-graph traversals; 50 samples per scene),
+#: ``causaltraj`` (the native model's host with its BEV raster, wrapped like any other host; the
+#: intention loss of the full CausalTraj model is not used)
+HOSTS: tuple[str, ...] = ("gru", "cslstm", "pgp", "causaltraj")
 
 
 @dataclass(frozen=True)
@@ -104,31 +160,66 @@ class TestbedSize:
     dro_step_size: float = 0.01
 
 
-def build_host(size: TestbedSize) -> nn.Module:
-    from causaltraj.baselines import GRUPredictor
+def build_host(size: TestbedSize, host: str = "gru") -> nn.Module:
+    """The plain host of ``--host``: ``size.num_modes`` modes (CS-LSTM: its 3 × 3 maneuver modes,
+    scored by its most probable ones), width ``size.hidden_dim`` where the host has one."""
+    if host == "gru":
+        from causaltraj.baselines import GRUPredictor
 
-    return GRUPredictor(future_steps=12, num_modes=size.num_modes, hidden_dim=size.hidden_dim)
+        return GRUPredictor(future_steps=12, num_modes=size.num_modes, hidden_dim=size.hidden_dim)
+    if host == "cslstm":
+        from causaltraj.baselines import CSLSTM
+
+        return CSLSTM(future_steps=12, num_lateral=3, num_longitudinal=3)
+    if host == "pgp":
+        from causaltraj.baselines.pgp import PGP
+
+        return PGP(future_steps=12, num_modes=size.num_modes, num_samples=50, horizon=8, node_dim=size.hidden_dim)
+    if host == "causaltraj":
+        from causaltraj.models import CausalTrajHost
+
+        return CausalTrajHost(future_steps=12, num_modes=size.num_modes, dim=size.hidden_dim, map_features=8,
+                              bev_channels=3)
+    raise ValueError(f"unknown testbed host {host!r}; expected one of {HOSTS}")
 
 
-def build_model(method: Method, size: TestbedSize) -> nn.Module:
-    host = build_host(size)
+def map_token_dim(host: nn.Module) -> int | None:
+    """D of a host's map tokens (``None``: it has none, e.g. CS-LSTM)."""
+    from causaltraj.baselines import CSLSTM
+    from causaltraj.baselines.pgp import PGP
+
+    if isinstance(host, CSLSTM):
+        return None
+    if isinstance(host, PGP):
+        return host.encoder.node.gru.hidden_size
+    return host.context_dim
+
+
+def build_model(method: Method, size: TestbedSize, host: str = "gru") -> nn.Module:
+    plain = build_host(size, host)
     if method.wrapper is None:
-        return host
+        return plain
     from causaltraj.plugins import CausalWrapper, DiffusionBackdoor
 
     kwargs = dict(method.wrapper)
     bd = kwargs.pop("backdoor", None)
-    backdoor = None if bd is None else DiffusionBackdoor(token_dim=host.context_dim, **bd)
-    return CausalWrapper(host, backdoor=backdoor, **kwargs)
+    backdoor = None
+    if bd is not None:
+        dim = map_token_dim(plain)
+        if dim is None:
+            raise ValueError(f"this testbed method needs map tokens to stratify, and host {host!r} has none")
+        backdoor = DiffusionBackdoor(token_dim=dim, **bd)
+    return CausalWrapper(plain, backdoor=backdoor, stage="backdoor" if method.two_step else "joint", **kwargs)
 
 
-def datamodule(pair: str, method: Method, size: TestbedSize, seed: int) -> SyntheticDataModule:
+def datamodule(pair: str, method: Method, size: TestbedSize, seed: int, host: str = "gru") -> SyntheticDataModule:
     train_domain, test_domain = DOMAIN_PAIRS[pair]
+    extra = {"with_bev": True} if host == "causaltraj" else {}  # the native host reads the BEV raster
     return SyntheticDataModule(
         num_train=size.num_train, num_val=size.num_val, num_test=size.num_test, seed=seed,
         train_domain=test_domain if method.train_on == "test" else train_domain, batch_size=size.batch_size,
         pedestrian_occlusion=0.0 if method.see_cause else size.occlusion,
-        train_intervention="resample_spurious" if method.augment else "none")
+        train_intervention="resample_spurious" if method.augment else "none", **extra)
 
 
 def group_frequencies(dataset: SyntheticTrajectoryDataset) -> list[float]:
@@ -189,9 +280,9 @@ def effect_error(model: nn.Module, pair: str, seed: int, n: int, config: Synthet
             "predicted": float(pred.norm(dim=-1).mean(-1)[keep].mean()), "scenes": int(keep.sum())}
 
 
-def evaluate(model: nn.Module, pair: str, method: Method, size: TestbedSize, seed: int) -> dict:
+def evaluate(model: nn.Module, pair: str, method: Method, size: TestbedSize, seed: int, host: str = "gru") -> dict:
     """Everything a testbed run reports (see the module docstring)."""
-    dm = datamodule(pair, method, size, seed)
+    dm = datamodule(pair, method, size, seed, host)
     test_domain = DOMAIN_PAIRS[pair][1]
     config = dm.config
     scenes = generate_scenes(size.num_test, test_domain, seed=dm.split_seed(test_domain, "test"), config=config)
@@ -218,35 +309,54 @@ def evaluate(model: nn.Module, pair: str, method: Method, size: TestbedSize, see
 # ------------------------------------------------------------------------------------------------
 
 
-def train(pair: str, method_name: str, size: TestbedSize, seed: int) -> tuple[nn.Module, dict]:
-    """Train one cell; returns the model and facts of the fit (seconds, epochs, parameters)."""
+def train(pair: str, method_name: str, size: TestbedSize, seed: int, host: str = "gru") -> tuple[nn.Module, dict]:
+    """Train one cell; returns the model and facts of the fit (seconds, epochs, parameters; for a
+    ``tde`` wrapper the α chosen on validation and every candidate's val minADE_k)."""
     import lightning.pytorch as pl
 
-    from causaltraj.tasks import TrajectoryTask
+    from causaltraj.tasks import TrajectoryLoss, TrajectoryTask
     from causaltraj.tasks.group_objectives import GroupDRO, GroupReweighting
 
     method = METHODS[method_name]
     pl.seed_everything(seed, workers=True, verbose=False)
-    model = build_model(method, size)
-    dm = datamodule(pair, method, size, seed)
+    model = build_model(method, size, host)
+    dm = datamodule(pair, method, size, seed, host)
     dm.setup("fit")
     objective = None
     if method.objective == "reweight":
         objective = GroupReweighting(group_frequencies(dm.datasets["train"]))
     elif method.objective == "group_dro":
         objective = GroupDRO(NUM_GROUPS, step_size=size.dro_step_size)
-    task = TrajectoryTask(model, eval_modes=[1, size.num_modes], group_objective=objective,
-                          optimizer=lambda p: torch.optim.AdamW(p, lr=size.lr, weight_decay=1e-4),
-                          lr_scheduler=lambda o: torch.optim.lr_scheduler.CosineAnnealingLR(o, size.epochs))
-    trainer = pl.Trainer(max_epochs=size.epochs, accelerator="cpu", devices=1, logger=False,
-                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                         gradient_clip_val=5.0, deterministic=False)
+    # CS-LSTM is trained on its labelled maneuver's mode, as configs/synthetic/cslstm.yaml does
+    loss = TrajectoryLoss(mode_selection="maneuver") if host == "cslstm" else None
+
+    def fit(epochs: int):
+        task = TrajectoryTask(model, loss=loss, eval_modes=[1, size.num_modes], group_objective=objective,
+                              optimizer=lambda p: torch.optim.AdamW(p, lr=size.lr, weight_decay=1e-4),
+                              lr_scheduler=lambda o: torch.optim.lr_scheduler.CosineAnnealingLR(o, epochs))
+        trainer = pl.Trainer(max_epochs=epochs, accelerator="cpu", devices=1, logger=False,
+                             enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                             gradient_clip_val=5.0, deterministic=False)
+        trainer.fit(task, datamodule=dm)
+        return trainer
+
     start = time.perf_counter()
-    trainer.fit(task, datamodule=dm)
+    extra: dict = {}
+    if method.two_step:
+        first = max(1, size.epochs // 2)
+        fit(first)  # step 1: stage "backdoor"
+        model.set_stage("causal")  # step 2: backdoor and map encoder frozen
+        trainer = fit(max(1, size.epochs - first))
+        extra["two_step_epochs"] = [first, max(1, size.epochs - first)]
+    else:
+        trainer = fit(size.epochs)
+    if getattr(model, "combine", None) == "tde" and getattr(model, "counterfactual", None) is not None:
+        scores = model.calibrate_tde(dm.val_dataloader(), alphas=_TDE_ALPHAS, k=size.num_modes, seed=seed)
+        extra.update(tde_alpha=model.tde_alpha, tde_val_minADE={str(a): v for a, v in scores.items()})
     seconds = time.perf_counter() - start
     val = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
     return model, {"fit_seconds": seconds, "epochs": int(trainer.current_epoch),
-                   "parameters": sum(p.numel() for p in model.parameters()), "val": val}
+                   "parameters": sum(p.numel() for p in model.parameters()), "val": val, **extra}
 
 
 def _atomic_json(path: Path, record: dict) -> None:
@@ -256,16 +366,24 @@ def _atomic_json(path: Path, record: dict) -> None:
     os.replace(tmp, path)
 
 
-def run_cell(pair: str, method: str, seed: int, size: TestbedSize, out: Path) -> Path:
+def host_dir(out: Path, host: str = "gru") -> Path:
+    """Where a host's runs live: ``out`` itself for the GRU (the layout of every earlier sweep),
+    ``out/host_<name>`` for the others, so that ``report --out`` never mixes hosts."""
+    return out if host == "gru" else out / f"host_{host}"
+
+
+def run_cell(pair: str, method: str, seed: int, size: TestbedSize, out: Path, host: str = "gru") -> Path:
     """Train and evaluate one (pair, method, seed); skipped if its ``result.json`` exists."""
-    path = out / pair / method / f"seed_{seed}" / "result.json"
+    path = host_dir(out, host) / pair / method / f"seed_{seed}" / "result.json"
     if path.exists():
         return path
-    model, fit = train(pair, method, size, seed)
+    model, fit = train(pair, method, size, seed, host)
     record = {"pair": pair, "method": method, "seed": seed, "size": asdict(size), "fit": fit,
-              "test": evaluate(model, pair, METHODS[method], size, seed),
+              "test": evaluate(model, pair, METHODS[method], size, seed, host),
               "host": platform.node(), "torch_threads": torch.get_num_threads(),
               "commit": os.environ.get("CAUSALTRAJ_COMMIT")}
+    if host != "gru":
+        record["predictor"] = host
     _atomic_json(path, record)
     return path
 
@@ -387,23 +505,26 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS))
     run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     run.add_argument("--out", type=Path, default=Path("runs/testbed"))
+    run.add_argument("--host", choices=HOSTS, default="gru",
+                     help="the predictor every method wraps (default gru; others write under OUT/host_<name>)")
     for f, default in asdict(TestbedSize()).items():
         run.add_argument(f"--{f.replace('_', '-')}", type=type(default), default=default)
     rep = sub.add_parser("report", help="tables over the finished runs", allow_abbrev=False)
     rep.add_argument("--out", type=Path, default=Path("runs/testbed"))
     rep.add_argument("--doc", type=Path, default=None, help="also write the tables to this markdown file")
+    rep.add_argument("--host", choices=HOSTS, default="gru", help="report the runs of this host (OUT/host_<name>)")
     return p
 
 
 def main(argv: Sequence[str]) -> int:
     args = _parser().parse_args(list(argv))
     if args.command == "report":
-        print(report(args.out, args.doc))
+        print(report(host_dir(args.out, args.host), args.doc))
         return 0
     size = TestbedSize(**{f: getattr(args, f) for f in asdict(TestbedSize())})
     for seed in args.seeds:  # seed-major: a partial sweep has complete pairs early
         for m in args.methods:
             start = time.perf_counter()
-            path = run_cell(args.pair, m, seed, size, args.out)
+            path = run_cell(args.pair, m, seed, size, args.out, args.host)
             print(f"{args.pair} {m} seed {seed}: {path} ({time.perf_counter() - start:.0f} s)", flush=True)
     return 0
