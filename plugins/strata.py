@@ -70,7 +70,7 @@ def linear_probe(features: Tensor, target: Tensor, binary: bool, ridge: float = 
     ``seed`` is ``None`` (for callers that keep groups of rows on one side)."""
     x, y = features.double(), target.double()
     order = torch.arange(x.shape[0]) if seed is None else torch.randperm(x.shape[0], generator=torch.Generator().manual_seed(seed))
-    cut = max(1, min(x.shape[0] - 1, int(round(train_fraction * x.shape[0]))))
+    cut = max(1, min(x.shape[0] - 1, round(train_fraction * x.shape[0])))
     tr, te = order[:cut], order[cut:]
     mu, sd = x[tr].mean(0), x[tr].std(0, unbiased=False).clamp(min=1e-8)
     z = torch.cat([(x - mu) / sd, torch.ones_like(x[:, :1])], 1)
@@ -135,7 +135,7 @@ def probe_strata(wrapper, batch: SceneBatch, map_features: Sequence[str], n_stra
     # scene order for the probe: the same permutation for observed tokens and strata; each scene's n
     # strata stay on the same side of the split (scene-major after permuting)
     obs_p, strat_p = obs[perm], strat[:, perm].transpose(0, 1).reshape(b * n, -1)
-    cut = int(round(0.5 * b))
+    cut = round(0.5 * b)
     frac = cut / b  # so that the strata's split falls between scenes: round(frac·b·n) = cut·n
     for name, value in map_attributes(batch, map_features).items():
         binary = name == "crosswalk"

@@ -29,6 +29,9 @@ def test_notebook_runs(name, tmp_path, monkeypatch):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    # Lightning keeps a module's train/eval mode: one left in eval mode trains without its training-
+    # mode behaviour (the wrapper's L_back), and Lightning says so
+    assert "in eval mode" not in text
     if name == "quickstart.ipynb":
         assert "TinyHost + CausalWrapper     shifted" in text
         images = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})]

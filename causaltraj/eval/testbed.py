@@ -195,6 +195,11 @@ def map_token_dim(host: nn.Module) -> int | None:
     return host.context_dim
 
 
+def applicable(method: Method, host: str) -> bool:
+    """False for a backdoor method on a host without map tokens (CS-LSTM)."""
+    return not (method.wrapper is not None and method.wrapper.get("backdoor") is not None and host == "cslstm")
+
+
 def build_model(method: Method, size: TestbedSize, host: str = "gru") -> nn.Module:
     plain = build_host(size, host)
     if method.wrapper is None:
@@ -522,8 +527,11 @@ def main(argv: Sequence[str]) -> int:
         print(report(host_dir(args.out, args.host), args.doc))
         return 0
     size = TestbedSize(**{f: getattr(args, f) for f in asdict(TestbedSize())})
+    methods = [m for m in args.methods if applicable(METHODS[m], args.host)]
+    for m in sorted(set(args.methods) - set(methods), key=args.methods.index):
+        print(f"{args.pair} {m}: skipped, host {args.host!r} has no map tokens for its backdoor", flush=True)
     for seed in args.seeds:  # seed-major: a partial sweep has complete pairs early
-        for m in args.methods:
+        for m in methods:
             start = time.perf_counter()
             path = run_cell(args.pair, m, seed, size, args.out, args.host)
             print(f"{args.pair} {m} seed {seed}: {path} ({time.perf_counter() - start:.0f} s)", flush=True)

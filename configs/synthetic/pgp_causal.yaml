@@ -25,7 +25,7 @@ model:
           init_args: {token_dim: 32, num_steps: 100, sample_steps: 2, strength: 0.2, num_layers: 1}
         counterfactual: zeros
         n_strata: 3
-        combine: subtract
+        combine: context
     eval_modes: [1, 5, 10]
     optimizer:
       class_path: torch.optim.AdamW

@@ -8,7 +8,7 @@ import torch
 
 from causaltraj import CausalWrapper
 from causaltraj.baselines import CSLSTM, GRUPredictor
-from causaltraj.data.batch_interventions import remove_map, remove_neighbours
+from causaltraj.data.batch_interventions import remove_map
 from causaltraj.plugins import DiffusionBackdoor
 from causaltraj.plugins.sensitivity import input_sensitivity
 
@@ -93,7 +93,7 @@ def test_history_level_counterfactual_prediction_ignores_the_history(synthetic_b
 
 
 def test_state_dict_round_trip_and_checkpoints_from_before_the_reference(synthetic_batch):
-    make = lambda: CausalWrapper(gru(), backdoor=DiffusionBackdoor(32), n_strata=2,  # noqa: E731
+    make = lambda: CausalWrapper(gru(), backdoor=DiffusionBackdoor(32), n_strata=2,
                                  counterfactual="mean_history", combine="output")
     a = make().train()
     a(synthetic_batch)  # updates running statistics (tokens, mean history, reference context)
@@ -161,7 +161,7 @@ def test_what_each_combination_cancels_on_cs_lstm(synthetic_batch, combine):
     model = CausalWrapper(CSLSTM(future_steps=12), combine=combine).eval()
     if combine == "learned":  # the learned part starts at zero; give it weights to show the path
         torch.nn.init.normal_(model.combiner[-1].weight, std=0.1)
-    moved = lambda b: b.replace(neighbour_history=b.neighbour_history + 5.0)  # noqa: E731
+    moved = lambda b: b.replace(neighbour_history=b.neighbour_history + 5.0)
     host_moves, wrapped_moves = moved_by(model.host, synthetic_batch, moved), moved_by(model, synthetic_batch, moved)
     assert host_moves > 1e-4
     if combine == "context":
