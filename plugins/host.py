@@ -19,7 +19,8 @@ Optional parts, each used only where a host has it:
   pass, given ``tokens`` whose target is already X_c (``cf_batch``: the batch with the counterfactual
   history, ``None`` for a token-level counterfactual). A host whose other tokens are drawn from the
   target's history (the native model's BEV raster) redraws or masks them here, so that the
-  counterfactual pass sees nothing of the factual history.
+  counterfactual pass sees nothing of the factual history. It may replace any field but ``map``,
+  ``map_mask`` (the strata are shared by both passes) and ``extras``.
 * ``decode_hidden(context, batch, copies) -> Tensor`` and ``decode_readout(hidden, context, batch) ->
   Prediction`` with ``decode = decode_readout(decode_hidden(context), context)``: the decoder split at
   its last nonlinearity (``combine="hidden"``, CausalHTP's ``pred_hidden2pos(h − h_c)``).

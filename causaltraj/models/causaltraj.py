@@ -3,7 +3,9 @@
 The causal parts are the plug-in classes users wrap around their own predictors — one implementation
 of each mechanism: the diffusion backdoor stratifies the spatial tokens, the counterfactual replaces
 the target's history by zeros (``zero_history``, the paper's wording) and reruns multi-view
-attention, progressive fusion and dual-scale fusion, and the decoder reads Ỹ − Ỹ_c.
+attention, progressive fusion and dual-scale fusion — with the BEV's agent layer redrawn from the
+counterfactual history, so that pass sees nothing of the factual one — and the decoder reads Ỹ − Ỹ_c
+(``combine="context"``, the paper's reading; the other options of CausalWrapper apply as well).
 
 Objective (with :class:`causaltraj.tasks.TrajectoryLoss`): L = λ_int·L_int + λ_0·L0 + λ_1·L_NLL
 (+ L_back in the backdoor stages). L_int is the winner-takes-all distance between the progressive

@@ -317,3 +317,22 @@ def test_lane_graph_on_nuscenes_lanes_from_the_devkit_fixture(tmp_path):
     et = graph.edge_type[torch.arange(seq.shape[0])[:, None], a.clamp(min=0), c.clamp(min=0)]
     assert (seq >= 0).float().mean() > 0.95 and changes.sum() > seq.shape[0]
     assert (et[changes] != NO_EDGE).float().mean() > 0.95
+
+
+def test_hidden_and_output_subtract_per_sample_with_the_latent_shared_by_both_passes(pgp_model, synthetic_batch):
+    # a counterfactual that changes nothing: with z drawn once per sample for both passes the
+    # per-sample difference is exactly zero (independent draws would leave the decoder's noise), so
+    # `hidden` predicts 0 and `output` only the decoded reference, whatever the scene
+    other = synthetic_batch.replace(target_history=synthetic_batch.target_history * 2.0)
+    for combine in ("hidden", "output"):
+        wrapper = CausalWrapper(pgp_model, combine=combine).eval()
+        wrapper.counterfactual.token = lambda target: target
+        with torch.no_grad():
+            torch.manual_seed(3)
+            a = wrapper(synthetic_batch).trajectories
+            torch.manual_seed(3)
+            b = wrapper(other).trajectories
+        if combine == "hidden":
+            assert a.abs().max() == 0
+        else:
+            assert torch.allclose(a, b, atol=1e-5) and a.abs().max() > 0
