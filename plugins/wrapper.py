@@ -68,9 +68,10 @@ from causaltraj.plugins.counterfactual import CounterfactualHistory, Counterfact
 from causaltraj.plugins.diffusion import DiffusionBackdoor
 from causaltraj.plugins.host import CausalHost, SceneTokens
 
-Combine = Literal["tde", "output", "hidden", "context", "learned"]
+#: ``subtract`` is the old name of ``context``, still accepted (configs and checkpoints written before
+#: the rename)
+Combine = Literal["tde", "output", "hidden", "context", "learned", "subtract"]
 COMBINES: tuple[str, ...] = ("tde", "output", "hidden", "context", "learned")
-#: old names still accepted (configs and checkpoints written before the rename)
 _COMBINE_ALIASES = {"subtract": "context"}
 Stage = Literal["joint", "backdoor", "causal"]
 
@@ -101,6 +102,7 @@ class CausalWrapper(nn.Module):
     """
 
     reference_context: Tensor
+    tde_alpha_value: Tensor
 
     def __init__(self, host: nn.Module, backdoor: DiffusionBackdoor | None = None,
                  counterfactual: CounterfactualName | None = "zeros", n_strata: int = 1,
@@ -128,8 +130,12 @@ class CausalWrapper(nn.Module):
         self.host, self.backdoor, self.n_strata = host, backdoor, n_strata
         self.counterfactual = None if counterfactual is None else CounterfactualHistory(counterfactual)
         self.combine, self.backdoor_weight = combine, backdoor_weight
-        self.tde_alpha, self.reference_momentum = float(tde_alpha), reference_momentum
+        self.reference_momentum = reference_momentum
         self.register_buffer("reference_context", torch.zeros(0))
+        # α in the state dict, so that a calibrated wrapper keeps it in its checkpoint; a float
+        # mirror keeps the forward free of device synchronisation
+        self.register_buffer("tde_alpha_value", torch.tensor(float(tde_alpha)))
+        self._tde_alpha = float(tde_alpha)
         self.set_stage(stage)
         self.combiner: nn.Module | None = None
         if combine == "learned":
@@ -138,6 +144,16 @@ class CausalWrapper(nn.Module):
             nn.init.zeros_(self.combiner[-1].weight)
             nn.init.zeros_(self.combiner[-1].bias)
         self._last_parts = 1  # passes fused together in the last forward (1 or 2), for subclasses
+
+    @property
+    def tde_alpha(self) -> float:
+        """α of ``combine="tde"`` (saved with the weights)."""
+        return self._tde_alpha
+
+    @tde_alpha.setter
+    def tde_alpha(self, value: float) -> None:
+        self._tde_alpha = float(value)
+        self.tde_alpha_value.fill_(float(value))
 
     @property
     def num_modes(self) -> int:
@@ -424,9 +440,11 @@ class CausalWrapper(nn.Module):
 
     # ---- state
     def _load_from_state_dict(self, state_dict: Mapping, prefix: str, *args, **kwargs) -> None:
-        key = prefix + "reference_context"
-        if key not in state_dict:  # a checkpoint from before the buffer existed: no reference yet
-            state_dict[key] = torch.zeros(0)  # (load_state_dict hands each module a copy of the dict)
-        # the buffer's shape is only known after the first batch
-        self.reference_context = torch.empty_like(state_dict[key])
+        # checkpoints from before these buffers existed: no reference yet, α as constructed
+        # (load_state_dict hands each module its own copy of the dict)
+        state_dict.setdefault(prefix + "reference_context", torch.zeros(0))
+        state_dict.setdefault(prefix + "tde_alpha_value", self.tde_alpha_value.clone())
+        # the reference's shape is only known after the first batch
+        self.reference_context = torch.empty_like(state_dict[prefix + "reference_context"])
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+        self._tde_alpha = float(self.tde_alpha_value)

@@ -105,10 +105,14 @@ def test_state_dict_round_trip_and_checkpoints_from_before_the_reference(synthet
     noise = fixed_noise(a, synthetic_batch, 2)
     with torch.no_grad():
         assert torch.equal(a(synthetic_batch, noise).trajectories, b(synthetic_batch, noise).trajectories)
-    old = {k: v for k, v in a.state_dict().items() if k != "reference_context"}
+    old = {k: v for k, v in a.state_dict().items() if k not in ("reference_context", "tde_alpha_value")}
     c = make()
-    c.load_state_dict(old)  # strict: a checkpoint written before the buffer existed still loads
+    c.load_state_dict(old)  # strict: a checkpoint written before the buffers existed still loads
     assert c.reference_context.numel() == 0
+    calibrated = CausalWrapper(gru(), tde_alpha=0.75)
+    fresh = CausalWrapper(gru())
+    fresh.load_state_dict(calibrated.state_dict())
+    assert fresh.tde_alpha == 0.75  # α travels with the weights
 
 
 def test_gradients_reach_host_combiner_and_denoiser_only_through_its_loss(synthetic_batch):
