@@ -20,6 +20,7 @@ E the full model.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal
 
 import torch
@@ -44,9 +45,11 @@ class CausalTraj(CausalWrapper):
         counterfactual: strategy of the counterfactual pass.
         combine: how the two passes are combined (:class:`CausalWrapper`); ``context`` is the paper's
             reading (the decoder reads Ỹ − Ỹ_c of the composite tokens) and stays this model's default.
-        bev_counterfactual: ``redraw`` (default), ``mask`` or ``none``: what the counterfactual pass
-            sees of the BEV's agent layer, which was drawn from the factual history
-            (:class:`CausalTrajHost`).
+        bev_counterfactual, bev_agent_channels, bev_resolution: what the counterfactual pass sees of
+            the BEV's agent layers, which were drawn from the factual history: ``redraw`` (default;
+            the synthetic benchmark's raster), ``mask`` (any raster: nuScenes' agent channels 3–5) or
+            ``none`` (a raster without the target, e.g. the highway occupancy grid), see
+            :class:`CausalTrajHost`.
         progressive_stages: T_rec of the full model.
         stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
         intention_weight: λ_int.
@@ -61,6 +64,7 @@ class CausalTraj(CausalWrapper):
                  counterfactual: CounterfactualName = "zero_history", progressive_stages: int = 2,
                  stage: Literal["joint", "backdoor", "causal"] = "joint", intention_weight: float = 0.5,
                  combine: Combine = "context", bev_counterfactual: Literal["redraw", "mask", "none"] = "redraw",
+                 bev_agent_channels: Sequence[int] = (0,), bev_resolution: float = 2.0,
                  backdoor_loss: Literal["norm", "squared"] = "norm") -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -68,7 +72,8 @@ class CausalTraj(CausalWrapper):
             future_steps=future_steps, num_modes=num_modes, dim=dim, agent_features=agent_features,
             map_features=map_features, bev_channels=None if variant == "A" else bev_channels,
             progressive_stages=1 if variant == "B" else progressive_stages,
-            dual_scale=variant not in ("C", "D"), bev_counterfactual=bev_counterfactual)
+            dual_scale=variant not in ("C", "D"), bev_counterfactual=bev_counterfactual,
+            bev_agent_channels=bev_agent_channels, bev_resolution=bev_resolution)
         causal = variant != "D"
         backdoor = DiffusionBackdoor(dim, num_steps=diffusion_steps, sample_steps=sample_steps, strength=strength,
                                      num_layers=denoiser_layers, loss=backdoor_loss) \

@@ -84,6 +84,11 @@ class CausalTrajHost(nn.Module):
         if self.bev_counterfactual == "mask":
             bev[:, ch] = 0.0
             return bev
+        if bev.shape[-1] != bev.shape[-2]:
+            raise ValueError(f"bev_counterfactual='redraw' redraws the synthetic benchmark's square agent raster "
+                             f"(causaltraj.data.bev), but this raster is {tuple(bev.shape[-2:])}: set "
+                             "bev_counterfactual: mask (and bev_agent_channels), or none for a raster that holds "
+                             "nothing of the target's history")
         xy, mask = batch.neighbour_history[..., :2], batch.neighbour_history_mask & batch.neighbour_mask.unsqueeze(-1)
         if cf_batch is not None:
             xy = torch.cat([cf_batch.target_history[:, None, :, :2], xy], 1)

@@ -18,6 +18,7 @@ model:
         agent_features: 6
         map_features: null
         bev_channels: 1
+        bev_counterfactual: none  # the occupancy raster holds the neighbours only: nothing of the target history to hide
         variant: E
         n_strata: 3
         sample_steps: 2

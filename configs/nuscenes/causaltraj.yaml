@@ -22,6 +22,8 @@ model:
         agent_features: 9
         map_features: 7
         bev_channels: 6
+        bev_counterfactual: mask  # the devkit draws the target into the agent layers: hidden from the counterfactual pass
+        bev_agent_channels: [3, 4, 5]
         variant: E
         n_strata: 3
         sample_steps: 2
