@@ -1,11 +1,14 @@
 """The ``causaltraj`` console script.
 
 ``causaltraj fit|validate|test|predict --config FILE`` is Lightning's own ``LightningCLI`` (subclass
-mode for model and data, so any task/predictor/datamodule is selected by ``class_path`` in YAML).
-Tool subcommands (``bench-data``, ``compare``, ``bench``, ``preprocess``, ``domain-stats``, ``eval``, ``viz``,
-``export``, ``memory``, ``sweep``) are entries of :data:`TOOLS`, dispatched *before* LightningCLI is built, so
-adding one never touches the Lightning wiring: map a name to ``"module:function"``, where the
-function takes the remaining argv and returns an exit code.
+mode for model and data, so any task/predictor/datamodule is selected by ``class_path`` in YAML),
+built in :mod:`causaltraj.trainer_cli`. Tool subcommands are entries of :data:`TOOLS`, dispatched
+*before* anything heavy is imported, so adding one never touches the Lightning wiring: map a name to
+``"module:function"``, where the function takes the remaining argv and returns an exit code, and
+give it a line in :data:`TOOL_HELP`.
+
+This module imports neither torch nor Lightning: ``causaltraj --help`` and every tool's ``--help``
+start in a fraction of a second; Lightning is imported when a Lightning subcommand runs.
 """
 
 from __future__ import annotations
@@ -13,26 +16,19 @@ from __future__ import annotations
 import importlib
 import os
 import sys
-import tempfile
-import zipfile
 from collections.abc import Sequence
 from typing import Any
 
-from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
-from lightning.pytorch import LightningModule, Trainer
-from lightning.pytorch.callbacks import ModelCheckpoint
-from lightning.pytorch.cli import LightningCLI, SaveConfigCallback
-from lightning.pytorch.utilities import rank_zero_info
-
-from causaltraj.data.datamodule import TrajectoryDataModule
-from causaltraj.io import AtomicCheckpointIO, RNGStateCheckpoint, checked_read
-from causaltraj.tasks.trajectory import TrajectoryTask
+from causaltraj import runs
+from causaltraj.errors import UserError
 
 #: tool subcommands: name → "module:function(argv) -> int"
 TOOLS: dict[str, str] = {
     "bench-data": "causaltraj.eval.data_throughput:main",
+    "bench-startup": "causaltraj.eval.startup:main",
     "compare": "causaltraj.eval.compare:main",
     "bench": "causaltraj.eval.bench:main",
+    "data": "causaltraj.data.check:main",
     "preprocess": "causaltraj.data.preprocess:main",
     "domain-stats": "causaltraj.eval.domain_statistics:main",
     "eval": "causaltraj.eval.runner:main",
@@ -41,48 +37,104 @@ TOOLS: dict[str, str] = {
     "memory": "causaltraj.eval.memory:main",
     "sweep": "causaltraj.eval.sweep:main",
 }
+#: one line per tool for ``causaltraj --help`` (kept here so that the help imports no tool module)
+TOOL_HELP: dict[str, str] = {
+    "bench": "latency, throughput and size of a config's model against the GRU baseline",
+    "bench-data": "samples/s of scene generation, loading, collation and perturbations",
+    "bench-startup": "start-up time of causaltraj --help and every tool's --help, against `python -c pass`",
+    "compare": "train several configs with one seed and budget, test on splits, write compare.md/.csv",
+    "data": "data check DATASET FOLDER: say what a dataset folder lacks (docs/data/<dataset>.md)",
+    "domain-stats": "per-domain statistics of a dataset and KS tests between domains",
+    "eval": "robustness | generalisation | ablation | efficiency: the paper's protocols",
+    "export": "ONNX / TorchScript export of a checkpoint, checked against PyTorch",
+    "memory": "peak memory of a training and an inference step",
+    "preprocess": "turn a dataset's raw files into a cache (--dataset ngsim|highd|mocad|nuscenes)",
+    "sweep": "train and test configs over seeds and one data axis, resumably; mean ± std tables",
+    "viz": "plot scenes with a checkpoint's predicted modes",
+}
+#: Lightning's subcommands
+LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
+#: ``--ckpt_path`` values that name no file
+_SPECIAL_CKPT = ("last", "best", "hpc")
+DESCRIPTION = "causaltraj: trajectory prediction with plug-in causal modules."
 
 
-class SaveConfigBesideCheckpoints(SaveConfigCallback):
-    """Saves the resolved config to the log dir (Lightning's behaviour) and beside every
-    ``ModelCheckpoint``'s files, written to a temporary file and renamed so it is never half-written."""
-
-    def save_config(self, trainer: Trainer, pl_module: LightningModule, stage: str) -> None:
-        if not trainer.is_global_zero:
-            return
-        for cb in trainer.checkpoint_callbacks:
-            if isinstance(cb, ModelCheckpoint) and cb.dirpath:
-                os.makedirs(cb.dirpath, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(dir=cb.dirpath, suffix=".yaml.tmp")
-                os.close(fd)
-                self.parser.save(self.config, tmp, skip_none=False, overwrite=True, multifile=False)
-                os.replace(tmp, os.path.join(cb.dirpath, self.config_filename))
+class CliError(UserError, ValueError):
+    """A command line that cannot run (caught before anything is imported or generated)."""
 
 
-class CausalTrajCLI(LightningCLI):
-    """LightningCLI that makes every run resumable and safe to interrupt, and, after ``fit``,
-    re-validates the best checkpoint and prints its metrics table.
+def __getattr__(name: str) -> Any:
+    # the Lightning classes live in causaltraj.trainer_cli; importable from here as before, lazily
+    if name in ("CausalTrajCLI", "SaveConfigToRunDir", "CausalTrajArgumentParser"):
+        return getattr(importlib.import_module("causaltraj.trainer_cli"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-    Every trainer gets :class:`~causaltraj.io.AtomicCheckpointIO` (unless a config sets its own
-    checkpoint IO plugin: checkpoints are written to a temporary file and renamed, and a truncated
-    one is reported by name) and :class:`~causaltraj.io.RNGStateCheckpoint` (the global random
-    states travel in each checkpoint, so ``--ckpt_path last`` continues a killed run exactly).
-    """
 
-    def instantiate_trainer(self, **kwargs: Any) -> Trainer:
-        trainer = super().instantiate_trainer(**kwargs)
-        if type(trainer.strategy.checkpoint_io) is TorchCheckpointIO:
-            trainer.strategy.checkpoint_io = AtomicCheckpointIO()
-        if not any(isinstance(cb, RNGStateCheckpoint) for cb in trainer.callbacks):
-            trainer.callbacks.insert(0, RNGStateCheckpoint())
-        return trainer
+def help_text() -> str:
+    """The top-level ``causaltraj --help``."""
+    lines = ["usage: causaltraj SUBCOMMAND [options]     (causaltraj SUBCOMMAND --help: its options)", "",
+             DESCRIPTION, "",
+             "Lightning subcommands (each run writes into its own folder, runs/<dataset>/<model>/version_N):",
+             "  fit        train:  causaltraj fit --config configs/synthetic/gru.yaml [--run_name NAME]",
+             "  validate   evaluate on the validation split",
+             "  test       evaluate on the test split: causaltraj test --ckpt_path runs/synthetic/gru/best.ckpt",
+             "  predict    write predictions (submission writers in the config)",
+             "", "Tools:"]
+    width = max(map(len, TOOLS))
+    lines += [f"  {name:<{width}}  {TOOL_HELP.get(name, '')}" for name in sorted(TOOLS)]
+    return "\n".join(lines)
 
-    def after_fit(self) -> None:
-        cb = self.trainer.checkpoint_callback
-        if self.trainer.fast_dev_run or not isinstance(cb, ModelCheckpoint) or not cb.best_model_path:
-            return
-        rank_zero_info(f"best checkpoint: {cb.best_model_path}")
-        self.trainer.validate(self.model, datamodule=self.datamodule, ckpt_path=cb.best_model_path)
+
+def _option_value(args: Sequence[str], name: str) -> str | None:
+    """The value of ``name VALUE`` or ``name=VALUE`` in ``args`` (the last one given), else ``None``."""
+    value = None
+    for i, arg in enumerate(args):
+        if arg.startswith(name + "="):
+            value = arg.split("=", 1)[1]
+        elif arg == name and i + 1 < len(args):
+            value = args[i + 1]
+    return value
+
+
+def _has_option(args: Sequence[str], *names: str) -> bool:
+    """Whether one of the options ``names`` is given (``NAME VALUE`` or ``NAME=VALUE``)."""
+    return any(a == n or a.startswith(n + "=") for a in args for n in names)
+
+
+def _check_ckpt_path(args: Sequence[str]) -> None:
+    """Report a missing ``--ckpt_path`` file now, before any data is generated or read, and name a
+    truncated one before LightningCLI's own ``torch.load`` fails with PyTorch's anonymous "failed
+    finding central directory" (a checkpoint is a zip archive)."""
+    value = _option_value(args, "--ckpt_path")
+    if value is None or value in _SPECIAL_CKPT or value.startswith("registry") or value == "null":
+        return
+    if not os.path.isfile(value):
+        raise CliError(f"--ckpt_path {value}: no such checkpoint file")
+    import zipfile
+
+    from causaltraj.io_files import checked_read
+
+    checked_read(value, lambda p: zipfile.ZipFile(p).close(), "a Lightning checkpoint (zip archive)")
+
+
+def _add_stored_config(args: list[str]) -> list[str]:
+    """Without ``--config`` (nor ``--model``/``--data``), use the ``config.yaml`` of the run that
+    ``--ckpt_path`` belongs to, inserted first so that every option on the command line still
+    overrides it."""
+    if _has_option(args[1:], "-c", "--config"):
+        return args
+    ckpt = _option_value(args, "--ckpt_path")
+    if ckpt is None or ckpt in _SPECIAL_CKPT:
+        if _has_option(args[1:], "--model") and _has_option(args[1:], "--data"):
+            return args  # classes chosen on the command line alone
+        raise CliError(f"{args[0]} needs --config FILE (for validate/test/predict, --ckpt_path of a run's "
+                       "checkpoint is enough: its run's config.yaml is used)")
+    run = runs.run_of_checkpoint(ckpt)
+    if run is None:
+        real = os.path.realpath(ckpt)
+        raise CliError(f"no --config given, and no {runs.CONFIG_FILE} beside {ckpt} (looked in "
+                       f"{os.path.dirname(real)} and its parent): pass --config FILE")
+    return [args[0], "--config", str(run / runs.CONFIG_FILE), *args[1:]]
 
 
 def _run_tool(name: str, argv: list[str]) -> int:
@@ -90,36 +142,27 @@ def _run_tool(name: str, argv: list[str]) -> int:
     return int(getattr(importlib.import_module(module), func)(argv) or 0)
 
 
-def _check_ckpt_path(args: list[str]) -> None:
-    """Name a truncated or damaged ``--ckpt_path`` file before LightningCLI's own ``torch.load`` of it
-    fails with PyTorch's anonymous "failed finding central directory" (a checkpoint is a zip archive)."""
-    for i, arg in enumerate(args):
-        value = arg.split("=", 1)[1] if arg.startswith("--ckpt_path=") else (
-            args[i + 1] if arg == "--ckpt_path" and i + 1 < len(args) else None)
-        if value and os.path.isfile(value):
-            checked_read(value, lambda p: zipfile.ZipFile(p).close(), "a Lightning checkpoint (zip archive)")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
-    if args and args[0] in TOOLS:
-        return _run_tool(args[0], args[1:])
-    _check_ckpt_path(args)
-    if argv is None:
-        args = None  # let LightningCLI read sys.argv itself
-    CausalTrajCLI(
-        TrajectoryTask,
-        TrajectoryDataModule,
-        subclass_mode_model=True,
-        subclass_mode_data=True,
-        save_config_callback=SaveConfigBesideCheckpoints,
-        save_config_kwargs={"overwrite": True},
-        args=args,
-        auto_configure_optimizers=False,
-        parser_kwargs={"description": "causaltraj: trajectory prediction with plug-in causal modules. "
-                                      f"Tool subcommands: {', '.join(sorted(TOOLS))}."},
-    )
-    return 0
+    if not args or args[0] in ("-h", "--help"):
+        print(help_text())
+        return 0 if args else 2
+    try:
+        if args[0] in TOOLS:
+            return _run_tool(args[0], args[1:])
+        if args[0] in LIGHTNING_SUBCOMMANDS and not _has_option(args[1:], "-h", "--help"):
+            given = list(args)
+            _check_ckpt_path(args)
+            args = _add_stored_config(args)
+            if argv is None and args != given:
+                # LightningCLI (and Lightning's DDP launcher, which re-runs sys.argv) read sys.argv
+                sys.argv[1:] = args
+        from causaltraj.trainer_cli import run
+
+        return run(None if argv is None else args, DESCRIPTION)
+    except UserError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
 
 
 if __name__ == "__main__":

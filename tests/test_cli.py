@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import os
 from pathlib import Path
@@ -44,6 +45,12 @@ def _fixture_overrides(spec: str, directory: Path) -> list[str]:
     return list(getattr(module, func)(directory))
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def shrink(config: Path, tmp_path: Path) -> list[str]:
     data = yaml.safe_load(config.read_text())["data"]
     name = data["class_path"].rsplit(".", 1)[-1]
@@ -84,15 +91,28 @@ def test_fit_saves_checkpoints_and_the_resolved_config_beside_them(tmp_path, mon
     config = Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "gru.yaml"
     main(["fit", "--config", str(config), "--trainer.max_epochs", "1", "--trainer.limit_train_batches", "2",
           "--trainer.limit_val_batches", "1", "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC])
-    ckpt_dir = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints"
+    run = tmp_path / "runs" / "synthetic" / "gru" / "version_0"
+    ckpt_dir = run / "checkpoints"
     assert (ckpt_dir / "best.ckpt").is_file() and (ckpt_dir / "last.ckpt").is_file()
-    saved = yaml.safe_load((ckpt_dir / "config.yaml").read_text())
+    saved = yaml.safe_load((run / "config.yaml").read_text())
     assert saved["model"]["init_args"]["model"]["class_path"] == "causaltraj.baselines.GRUPredictor"
+    assert saved["trainer"]["default_root_dir"] == "runs/synthetic/gru"  # the base, not this run's folder
+    assert (run / "config.yaml").stat().st_mode & 0o777 == 0o666 & ~_umask()
     assert "val/minADE_5" in capsys.readouterr().out  # the final metrics table of the best checkpoint
+    # the post-fit re-validation of the best checkpoint is printed, not logged as one more epoch row
+    rows = list(csv.DictReader((run / "logs" / "version_0" / "metrics.csv").open()))
+    assert sum(bool(r["val/minADE_5"]) for r in rows) == 1
     # the checkpoint alone rebuilds the model: test with the stored hyperparameters
     assert main(["test", "--config", str(config), "--ckpt_path", str(ckpt_dir / "best.ckpt"),
                  "--data.test_split", "shifted", "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC]) == 0
     assert "test/minADE_5" in capsys.readouterr().out
+    # ... and so does the checkpoint without --config, through the link and its run's config.yaml;
+    # options on the command line still apply
+    assert main(["test", "--ckpt_path", "runs/synthetic/gru/best.ckpt", "--data.num_test", "24",
+                 "--trainer.enable_progress_bar", "false"]) == 0
+    assert "test/minADE_5" in capsys.readouterr().out
+    tested = yaml.safe_load((tmp_path / "runs" / "synthetic" / "gru" / "version_2" / "config.yaml").read_text())
+    assert tested["data"]["init_args"]["num_test"] == 24
 
 
 def test_print_config_and_tools_dispatch(capsys):
@@ -128,13 +148,14 @@ def test_two_step_training_from_the_cli(tmp_path, monkeypatch):
              "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC]
     assert main(["fit", "--config", config, f"{stage}=backdoor", *quick]) == 0
     step1 = tmp_path / "step1.ckpt"
-    (tmp_path / "runs" / "synthetic" / "causaltraj" / "checkpoints" / "best.ckpt").rename(step1)
+    (tmp_path / "runs" / "synthetic" / "causaltraj" / "version_0" / "checkpoints" / "best.ckpt").rename(step1)
     assert main(["fit", "--config", config, f"{stage}=causal", f"--model.init_args.init_weights={step1}", *quick]) == 0
     # testing the step-2 checkpoint does not need the step-1 file any more
-    step2 = tmp_path / "runs" / "synthetic" / "causaltraj" / "checkpoints" / "best.ckpt"
+    step2 = tmp_path / "runs" / "synthetic" / "causaltraj" / "best.ckpt"
+    assert os.path.realpath(step2).endswith("version_1/checkpoints/best.ckpt")
     step1.unlink()
     assert main(["test", "--config", config, "--ckpt_path", str(step2), *quick]) == 0
-    gru = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints" / "best.ckpt"
+    gru = tmp_path / "runs" / "synthetic" / "gru" / "best.ckpt"
     main(["fit", "--config", str(ROOT_CONFIGS / "synthetic" / "gru.yaml"), *quick])
     with pytest.raises(ValueError, match="does not fit this model"):
         main(["fit", "--config", config, f"--model.init_args.init_weights={gru}", *quick])
@@ -148,7 +169,7 @@ def test_cli_checkpoints_are_atomic_and_a_truncated_one_is_named(tmp_path, monke
     quick = ["--trainer.max_epochs", "1", "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "1",
              "--trainer.enable_progress_bar", "false", *SMALL_SYNTHETIC]
     assert main(["fit", "--config", config, *quick]) == 0
-    ckpt_dir = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints"
+    ckpt_dir = tmp_path / "runs" / "synthetic" / "gru" / "version_0" / "checkpoints"
     assert not list(ckpt_dir.glob("*.tmp*"))  # no temporary file left behind
     import torch
 

@@ -25,23 +25,29 @@ from causaltraj.data.apolloscape import parse_sample_id
 
 class ApolloScapeSubmissionWriter(BasePredictionWriter):
     """Args:
-        output_path: the submission text file to write.
+        output_path: the submission text file to write; a relative path is taken inside the run
+            folder (``trainer.default_root_dir``, which the CLI points at the run's own folder).
         decimals: digits after the decimal point of x and y.
     """
 
-    def __init__(self, output_path: str = "runs/apolloscape/submission.txt", decimals: int = 3) -> None:
+    def __init__(self, output_path: str = "submission.txt", decimals: int = 3) -> None:
         super().__init__(write_interval="batch")
         self.output_path, self.decimals = Path(output_path), decimals
         self._rows: list[tuple[int, int, int, float, float]] = []
+        self._windows = 0
 
     def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
         self._rows = []
+        self._windows = 0
+        if not self.output_path.is_absolute():
+            self.output_path = Path(trainer.default_root_dir) / self.output_path
 
     def write_on_batch_end(self, trainer: Trainer, pl_module: LightningModule, prediction: Any,
                            batch_indices: Any, batch: Any, batch_idx: int, dataloader_idx: int) -> None:
         traj = prediction["trajectories_global"]  # B × K × T × 2
         best = prediction["probs"].argmax(-1)
         xy = traj[torch.arange(traj.shape[0], device=traj.device), best].detach().cpu().double()  # B × T × 2
+        self._windows += len(prediction["sample_ids"])  # one sample = one object in one 6-frame window
         for sid, path in zip(prediction["sample_ids"], xy.tolist()):
             meta = parse_sample_id(sid)
             for step, (x, y) in enumerate(path, 1):
@@ -59,5 +65,5 @@ class ApolloScapeSubmissionWriter(BasePredictionWriter):
         with os.fdopen(fd, "w") as fh:
             fh.writelines(f"{f} {o} {t} {x:.{d}f} {y:.{d}f}\n" for f, o, t, x, y in rows)
         os.replace(tmp, self.output_path)
-        rank_zero_info(f"ApolloScape submission: {len(rows)} lines for {len({r[1] for r in rows})} objects"
-                       f" written to {self.output_path}")
+        rank_zero_info(f"ApolloScape submission: {len(rows)} lines for {self._windows} object-windows "
+                       f"({len({r[1] for r in rows})} distinct object ids) written to {self.output_path}")

@@ -43,15 +43,18 @@ class RunResult:
     error: str | None = None
 
 
-def _build(config: str, seed: int, overrides: list[str]):
-    from causaltraj.cli import CausalTrajCLI
+def _build(config: str, seed: int, overrides: list[str], run_dir: Path | None = None):
+    """The CLI's classes for ``config`` without running a subcommand. ``run_dir``: the folder that
+    this run's logs and checkpoints go to (tools that train or test pass one under their ``--out``);
+    without it nothing may be written (building only)."""
     from causaltraj.data.datamodule import TrajectoryDataModule
     from causaltraj.tasks.trajectory import TrajectoryTask
+    from causaltraj.trainer_cli import CausalTrajCLI
 
     args = ["--config", config, "--seed_everything", str(seed), *overrides]
     return CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True,
                          subclass_mode_data=True, run=False, args=args, save_config_callback=None,
-                         auto_configure_optimizers=False)
+                         auto_configure_optimizers=False, run_dir=run_dir)
 
 
 def _latency_ms(model: torch.nn.Module, datamodule, repeats: int) -> float:
@@ -83,11 +86,14 @@ def parse_run(spec: str) -> tuple[str, str, list[str]]:
 
 
 def fit_or_load(cli, name: str, out_dir: Path, ckpt: str | None) -> tuple[str | None, float]:
-    """Train the CLI's task unless ``ckpt`` is given; checkpoints go to ``out_dir/name/checkpoints``
-    (never the config's own run directory). Returns (checkpoint to evaluate, fit seconds)."""
+    """Train the CLI's task unless ``ckpt`` is given. The CLI must have been built with
+    ``run_dir=out_dir / name`` (:func:`_build`): checkpoints then go to ``out_dir/name/checkpoints``
+    and logs to ``out_dir/name/logs``, never into the config's own run folders. Returns
+    (checkpoint to evaluate, fit seconds)."""
     trainer = cli.trainer
-    for cb in trainer.checkpoint_callbacks:
-        cb.dirpath = str(out_dir / name / "checkpoints")
+    for cb in trainer.checkpoint_callbacks:  # a CLI built without run_dir: still keep them in out_dir
+        if not str(cb.dirpath).startswith(str(out_dir / name)):
+            cb.dirpath = str(out_dir / name / "checkpoints")
     start = time.perf_counter()
     if ckpt is None:
         trainer.fit(cli.model, datamodule=cli.datamodule)
@@ -118,7 +124,7 @@ def run_config(spec: str, splits: list[str], split_arg: str, seed: int, override
     overrides = [*own, *overrides]
     results = [RunResult(name, config, s) for s in splits]
     try:
-        cli = _build(config, seed, overrides)
+        cli = _build(config, seed, overrides, run_dir=out_dir / name)
         task, dm = cli.model, cli.datamodule
         ckpt, fit_seconds = fit_or_load(cli, name, out_dir, ckpt)
         params = sum(p.numel() for p in task.model.parameters())  # frozen parts run at inference too

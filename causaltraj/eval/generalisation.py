@@ -113,7 +113,7 @@ def run_model(spec: str, domains: list[str], seed: int, overrides: list[str], ck
         row = [Cell(name, train, test) for test in domains]
         cells += row
         try:
-            cli = _build(config, seed, [*own, *overrides])
+            cli = _build(config, seed, [*own, *overrides], run_dir=out_dir / f"{name}_{train}")
             adapter = domain_adapter(cli.datamodule, train_attr, test_attr)
             adapter.train_on(cli.datamodule, train)
             ckpt, _ = fit_or_load(cli, f"{name}_{train}", out_dir, ckpts.get(train))

@@ -60,17 +60,20 @@ def write_submission(predictions: list[Any], path: str | Path) -> Path:
 
 class NuScenesSubmissionWriter(BasePredictionWriter):
     """Args:
-        output_path: the submission JSON to write.
+        output_path: the submission JSON to write; a relative path is taken inside the run folder
+            (``trainer.default_root_dir``, which the CLI points at the run's own folder).
         max_modes: modes kept per agent (≤ 25, the challenge's limit).
     """
 
-    def __init__(self, output_path: str = "runs/nuscenes/submission.json", max_modes: int = 25) -> None:
+    def __init__(self, output_path: str = "submission.json", max_modes: int = 25) -> None:
         super().__init__(write_interval="batch")
         self.output_path, self.max_modes = Path(output_path), max_modes
         self._predictions: list[Any] = []
 
     def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
         self._predictions = []
+        if not self.output_path.is_absolute():
+            self.output_path = Path(trainer.default_root_dir) / self.output_path
 
     def write_on_batch_end(self, trainer: Trainer, pl_module: LightningModule, prediction: Any,
                            batch_indices: Any, batch: Any, batch_idx: int, dataloader_idx: int) -> None:

@@ -93,7 +93,7 @@ def run_model(spec: str, conditions: list[str], seed: int, overrides: list[str],
     name, config, own = parse_run(spec)
     results = [RobustnessResult(name, config, c, c) for c in conditions]
     try:
-        cli = _build(config, seed, [*own, *overrides])
+        cli = _build(config, seed, [*own, *overrides], run_dir=out_dir / name)
         dm = cli.datamodule
         ckpt, _ = fit_or_load(cli, name, out_dir, ckpt)
         base = list(dm.eval_transforms)

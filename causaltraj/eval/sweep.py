@@ -1,8 +1,9 @@
 """``causaltraj sweep``: train and test configs over seeds (and one data axis such as ETH/UCY scenes),
 resumably, and tabulate the mean and spread.
 
-Each run lives in its own folder ``OUT/<config>/<axis value>/seed<k>/`` (the config's relative output
-paths resolve there, so runs never overwrite each other). A run is *done* when its ``result.json``
+Each run lives in its own folder ``OUT/<config>/<axis value>/seed<k>/``: its logs (``logs/``),
+checkpoints (``checkpoints/``) and any relative output path of the config (caches) resolve there,
+so runs never overwrite each other and nothing lands in the config's own ``runs/`` folders. A run is *done* when its ``result.json``
 exists; rerunning the same command skips done runs and resumes an interrupted one from its
 ``last.ckpt`` (Lightning's ``ckpt_path="last"``), so a killed sweep continues where it stopped.
 
@@ -61,14 +62,15 @@ def _absolute(overrides: Sequence[str]) -> list[str]:
     return out
 
 
-def _build(config: str, args: list[str]):
-    from causaltraj.cli import CausalTrajCLI
+def _build(config: str, args: list[str], run_dir: Path):
+    """The CLI's classes for ``config``; logs and checkpoints go to ``run_dir`` (``run_dir/checkpoints``)."""
     from causaltraj.data.datamodule import TrajectoryDataModule
     from causaltraj.tasks.trajectory import TrajectoryTask
+    from causaltraj.trainer_cli import CausalTrajCLI
 
     return CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True,
                          subclass_mode_data=True, run=False, args=["--config", config, *args],
-                         save_config_callback=None, auto_configure_optimizers=False)
+                         save_config_callback=None, auto_configure_optimizers=False, run_dir=run_dir)
 
 
 def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time: str | None,
@@ -86,11 +88,11 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
         extra = ["--seed_everything", str(seed), *overrides]
         if max_time:
             extra += ["--trainer.max_time", max_time]
-        cli = _build(config, extra + ["--trainer.enable_progress_bar", "false"])
+        cli = _build(config, extra + ["--trainer.enable_progress_bar", "false"], folder)
         ckpt = next((c for c in cli.trainer.checkpoint_callbacks if isinstance(c, ModelCheckpoint)), None)
         if not any(p.requires_grad for p in cli.model.model.parameters()):
             # nothing to train (constant velocity): test directly, with the test-only overrides
-            tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
+            tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"], folder)
             metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule)[0]
             record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": False,
                       "commit": _COMMIT, "fit_seconds": 0.0,
@@ -108,7 +110,7 @@ def run_one(config: str, seed: int, folder: Path, overrides: list[str], max_time
         epochs = cli.trainer.current_epoch
         best_epoch = torch_load_epoch(best)
         # test in a fresh CLI so test-only overrides (e.g. another window stride) apply
-        tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"])
+        tester = _build(config, extra + test_overrides + ["--trainer.enable_progress_bar", "false"], folder)
         metrics = tester.trainer.test(tester.model, datamodule=tester.datamodule, ckpt_path=best)[0]
         record = {"config": config, "axis": axis, "seed": seed, "folder": str(folder), "resumed": resume,
                   "commit": _COMMIT,

@@ -49,6 +49,10 @@ class RMSEPerHorizon(Metric):
         self.sq_sum += se.sum(0).double()
         self.count += m.sum(0).double()
 
+    def output_names(self) -> list[str]:
+        """The keys :meth:`compute` returns: ``RMSE_1s`` … for each horizon (in seconds)."""
+        return [f"RMSE_{h * self.dt:g}s" for h in self.horizons]
+
     def compute(self) -> dict[str, Tensor]:
         out = {}
         for h in self.horizons:

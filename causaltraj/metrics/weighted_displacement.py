@@ -56,6 +56,10 @@ class _WeightedDisplacement(Metric):
         self.error_sum += (onehot * err.unsqueeze(-1)).sum(0).double()
         self.error_count += (onehot * cnt.unsqueeze(-1)).sum(0).double()
 
+    def output_names(self) -> list[str]:
+        """The keys :meth:`compute` returns when every class is present (``WSADE``, ``ADEv``, …)."""
+        return [f"WS{self.kind}"] + [f"{self.kind}{suffix}" for _, suffix, _ in APOLLO_CLASSES]
+
     def compute(self) -> dict[str, Tensor]:
         present = self.error_count > 0
         if not bool(present.any()):

@@ -39,3 +39,10 @@ class ApolloScapeTask(TrajectoryTask):
 
     def configure_metrics(self) -> MetricCollection:
         return MetricCollection({"WSADE": WSADE(), "WSFDE": FinalStepWSFDE()}, compute_groups=False)
+
+    @property
+    def default_monitor(self) -> tuple[str, str]:
+        return "val/WSADE", "min"
+
+    def metric_notes(self) -> str:
+        return ""

@@ -100,6 +100,17 @@ class HighwayTask(TrajectoryTask):
         return {"traj": select_trajectory(pred, batch, self.maneuver_selection), "target": batch.future,
                     "mask": batch.future_mask}
 
+    def logged_metric_names(self) -> set[str]:
+        return super().logged_metric_names() | {"val/maneuver_ground_truth", "test/maneuver_ground_truth"}
+
+    @property
+    def default_monitor(self) -> tuple[str, str]:
+        """RMSE at the longest horizon (``val/RMSE_5s`` with the default horizons)."""
+        return f"val/RMSE_{max(self.horizons) * self.dt:g}s", "min"
+
+    def metric_notes(self) -> str:
+        return ""
+
     def _log_epoch(self, metrics: MetricCollection) -> None:
         stage = metrics.prefix.rstrip("/")
         self.log(f"{stage}/maneuver_ground_truth", float(self.maneuver_selection == "ground_truth"))

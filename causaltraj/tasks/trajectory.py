@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import lightning.pytorch as pl
 import torch
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
+from lightning.pytorch.utilities import rank_zero_warn
 from torch import Tensor, nn
 from torchmetrics import Metric, MetricCollection
 
@@ -40,8 +41,9 @@ class TrajectoryTask(pl.LightningModule):
     """Args:
         model: a predictor, ``forward(SceneBatch) -> Prediction``.
         loss: the objective (default: minADE L0 + NLL + maneuver CE, learnable weights).
-        eval_modes: the k of minADE_k / minFDE_k / MR_k; values above the model's ``num_modes`` are
-            dropped rather than reported under a misleading name.
+        eval_modes: the k of minADE_k / minFDE_k / MR_k. Values above the model's ``num_modes`` K
+            are not reported (a "minADE_10" of a 6-mode model would be its minADE_6 under a
+            misleading name): a warning names them when the task is built.
         miss_threshold: miss-rate tolerance (m), 2 m as nuscenes-devkit.
         optimizer: optimizer factory (``class_path`` + ``init_args`` in configs).
         lr_scheduler: optional scheduler factory, stepped per epoch.
@@ -98,15 +100,49 @@ class TrajectoryTask(pl.LightningModule):
     def configure_losses(self) -> TrajectoryLoss:
         return TrajectoryLoss()
 
-    def configure_metrics(self) -> MetricCollection:
+    def reported_modes(self) -> list[int]:
+        """The ``eval_modes`` this task reports: those ≤ the model's ``num_modes`` (at least k = 1)."""
         k_max = getattr(self.model, "num_modes", None)
-        ks = [k for k in self.eval_modes if k_max is None or k <= k_max] or [1]
+        return [k for k in self.eval_modes if k_max is None or k <= k_max] or [1]
+
+    def configure_metrics(self) -> MetricCollection:
+        ks = self.reported_modes()
+        dropped = [k for k in self.eval_modes if k not in ks]
+        if dropped:
+            rank_zero_warn(f"eval_modes {dropped} exceed the model's num_modes={self.model.num_modes}: minADE, "
+                           f"minFDE and MR at k = {', '.join(map(str, dropped))} are not reported (reported: "
+                           f"k = {', '.join(map(str, ks))}); list only k ≤ {self.model.num_modes} in eval_modes to silence this.")
         metrics: dict[str, Metric] = {}
         for k in ks:
             metrics[f"minADE_{k}"] = MinADE(k=k)
             metrics[f"minFDE_{k}"] = MinFDE(k=k)
             metrics[f"MR_{k}"] = MissRate(k=k, threshold=self.miss_threshold)
         return MetricCollection(metrics, compute_groups=False)
+
+    # ---- what is logged (checked by the CLI before training, so a wrong monitor fails at once)
+    def logged_metric_names(self) -> set[str]:
+        """Every ``val/…`` and ``test/…`` key this task logs at the end of an evaluation epoch."""
+        names: set[str] = set()
+        for stage, collection in (("val", self.val_metrics), ("test", self.test_metrics)):
+            names.add(f"{stage}/loss")
+            for key, metric in collection.items(keep_base=True):
+                outputs = getattr(metric, "output_names", None)  # metrics that return a dict of values
+                names.update(f"{stage}/{n}" for n in (outputs() if callable(outputs) else [key]))
+        return names
+
+    @property
+    def default_monitor(self) -> tuple[str, str]:
+        """(key, mode) a checkpoint monitors when a config sets no ``ModelCheckpoint``: minADE at the
+        largest reported k (``val/minADE_6`` for a 6-mode model with eval_modes [1, 6])."""
+        return f"val/minADE_{max(self.reported_modes())}", "min"
+
+    def metric_notes(self) -> str:
+        """Why an expected key may be missing (for the CLI's monitor error), or ``""``."""
+        dropped = [k for k in self.eval_modes if k not in self.reported_modes()]
+        if not dropped:
+            return ""
+        return f" (the model has num_modes={self.model.num_modes}, so k = {', '.join(map(str, dropped))} of eval_modes " \
+               "is not reported)"
 
     # ---- steps
     def forward(self, batch: SceneBatch) -> Prediction:

@@ -1,6 +1,6 @@
 # The native CausalTraj model without causal inference (variant D), map-less and BEV-less.
 #   causaltraj fit  --config configs/apolloscape/causaltraj_host.yaml            # resume a killed run: add --ckpt_path last
-#   causaltraj test --config configs/apolloscape/causaltraj_host.yaml --ckpt_path runs/apolloscape/causaltraj_host/checkpoints/best.ckpt
+#   causaltraj test --config configs/apolloscape/causaltraj_host.yaml --ckpt_path runs/apolloscape/causaltraj_host/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/WSADE (patience 3), best checkpoint kept. See docs/real_data.md for results.
 seed_everything: 0
@@ -37,7 +37,7 @@ model:
 data:
   class_path: causaltraj.data.apolloscape.ApolloScapeDataModule
   init_args:
-    root: ../shared/data/apolloscape/prediction_train
+    root: data/apolloscape/prediction_train
     val_files:
     - result_9049_3_frame.txt
     - result_9055_10_frame.txt
@@ -51,7 +51,7 @@ data:
     - result_9058_5_frame.txt
     - result_9059_8_frame.txt
     - result_9063_13_frame.txt
-    predict_file: ../shared/data/apolloscape/prediction_test/prediction_test.txt
+    predict_file: data/apolloscape/prediction_test/prediction_test.txt
     history_steps: 6
     future_steps: 6
     window_stride: 1
@@ -70,17 +70,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/apolloscape/causaltraj_host
+  default_root_dir: runs/apolloscape/causaltraj_host  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/apolloscape/causaltraj_host
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/apolloscape/causaltraj_host/checkpoints
       filename: best
       monitor: val/WSADE
       mode: min
@@ -93,4 +87,4 @@ trainer:
       patience: 3
   - class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter
     init_args:
-      output_path: runs/apolloscape/causaltraj_host/submission.txt
+      output_path: submission.txt

@@ -1,6 +1,6 @@
 # CS-LSTM of cslstm.yaml in CausalWrapper (zero counterfactual, learned combination; no map, so no backdoor).
 #   causaltraj fit  --config configs/apolloscape/cslstm_causal.yaml            # resume a killed run: add --ckpt_path last
-#   causaltraj test --config configs/apolloscape/cslstm_causal.yaml --ckpt_path runs/apolloscape/cslstm_causal/checkpoints/best.ckpt
+#   causaltraj test --config configs/apolloscape/cslstm_causal.yaml --ckpt_path runs/apolloscape/cslstm_causal/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/WSADE (patience 3), best checkpoint kept. See docs/real_data.md for results.
 seed_everything: 0
@@ -35,7 +35,7 @@ model:
 data:
   class_path: causaltraj.data.apolloscape.ApolloScapeDataModule
   init_args:
-    root: ../shared/data/apolloscape/prediction_train
+    root: data/apolloscape/prediction_train
     val_files:
     - result_9049_3_frame.txt
     - result_9055_10_frame.txt
@@ -49,7 +49,7 @@ data:
     - result_9058_5_frame.txt
     - result_9059_8_frame.txt
     - result_9063_13_frame.txt
-    predict_file: ../shared/data/apolloscape/prediction_test/prediction_test.txt
+    predict_file: data/apolloscape/prediction_test/prediction_test.txt
     history_steps: 6
     future_steps: 6
     window_stride: 1
@@ -68,17 +68,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/apolloscape/cslstm_causal
+  default_root_dir: runs/apolloscape/cslstm_causal  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/apolloscape/cslstm_causal
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/apolloscape/cslstm_causal/checkpoints
       filename: best
       monitor: val/WSADE
       mode: min
@@ -91,4 +85,4 @@ trainer:
       patience: 3
   - class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter
     init_args:
-      output_path: runs/apolloscape/cslstm_causal/submission.txt
+      output_path: submission.txt

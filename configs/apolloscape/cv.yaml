@@ -1,7 +1,7 @@
 # Constant velocity (last-step velocity) on ApolloScape trajectory: no parameters, evaluate directly.
 #   causaltraj test    --config configs/apolloscape/cv.yaml       # the 6 test files below
-#   causaltraj test    --config configs/apolloscape/cv.yaml --data.test_root ../shared/data/apolloscape/prediction_train   # all 43
-#   causaltraj predict --config configs/apolloscape/cv.yaml       # runs/apolloscape/cv/submission.txt
+#   causaltraj test    --config configs/apolloscape/cv.yaml --data.test_root data/apolloscape/prediction_train   # all 43
+#   causaltraj predict --config configs/apolloscape/cv.yaml       # runs/apolloscape/cv/version_N/submission.txt
 # Splits are whole sequence files of prediction_train/ (5 val, 6 test, the other 32 train; chosen once
 # with numpy.random.default_rng(0).permutation over the sorted file names).
 seed_everything: 0
@@ -16,12 +16,12 @@ model:
 data:
   class_path: causaltraj.data.apolloscape.ApolloScapeDataModule
   init_args:
-    root: ../shared/data/apolloscape/prediction_train
+    root: data/apolloscape/prediction_train
     val_files: [result_9049_3_frame.txt, result_9055_10_frame.txt, result_9055_4_frame.txt,
                 result_9055_8_frame.txt, result_9063_3_frame.txt]
     test_files: [result_9050_2_frame.txt, result_9050_4_frame.txt, result_9054_2_frame.txt,
                  result_9058_5_frame.txt, result_9059_8_frame.txt, result_9063_13_frame.txt]
-    predict_file: ../shared/data/apolloscape/prediction_test/prediction_test.txt
+    predict_file: data/apolloscape/prediction_test/prediction_test.txt
     history_steps: 6
     future_steps: 6
     window_stride: 1
@@ -32,11 +32,8 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/apolloscape/cv
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/apolloscape/cv, name: logs}
+  default_root_dir: runs/apolloscape/cv  # every run: a folder of its own in here (version_N or --run_name)
   callbacks:
     - class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter
       init_args:
-        output_path: runs/apolloscape/cv/submission.txt
+        output_path: submission.txt

@@ -1,7 +1,7 @@
 # GRU encoder–decoder (map-less, one mode) on ApolloScape trajectory, L0 = WSADE.
 #   causaltraj fit     --config configs/apolloscape/gru.yaml
-#   causaltraj test    --config configs/apolloscape/gru.yaml --ckpt_path runs/apolloscape/gru/checkpoints/best.ckpt
-#   causaltraj predict --config configs/apolloscape/gru.yaml --ckpt_path runs/apolloscape/gru/checkpoints/best.ckpt
+#   causaltraj test    --config configs/apolloscape/gru.yaml --ckpt_path runs/apolloscape/gru/best.ckpt
+#   causaltraj predict --config configs/apolloscape/gru.yaml --ckpt_path runs/apolloscape/gru/best.ckpt
 # Same file splits as cv.yaml (5 val, 6 test, 32 train). Agent features: x y vx vy ax ay + heading
 # cos/sin + length width (10).
 # Training: augmentation (rotation about the target, mirror), early stopping (patience 3).
@@ -32,7 +32,7 @@ model:
 data:
   class_path: causaltraj.data.apolloscape.ApolloScapeDataModule
   init_args:
-    root: ../shared/data/apolloscape/prediction_train
+    root: data/apolloscape/prediction_train
     val_files:
     - result_9049_3_frame.txt
     - result_9055_10_frame.txt
@@ -46,7 +46,7 @@ data:
     - result_9058_5_frame.txt
     - result_9059_8_frame.txt
     - result_9063_13_frame.txt
-    predict_file: ../shared/data/apolloscape/prediction_test/prediction_test.txt
+    predict_file: data/apolloscape/prediction_test/prediction_test.txt
     history_steps: 6
     future_steps: 6
     window_stride: 1
@@ -65,17 +65,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/apolloscape/gru
+  default_root_dir: runs/apolloscape/gru  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/apolloscape/gru
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/apolloscape/gru/checkpoints
       filename: best
       monitor: val/WSADE
       mode: min
@@ -88,4 +82,4 @@ trainer:
       patience: 3
   - class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter
     init_args:
-      output_path: runs/apolloscape/gru/submission.txt
+      output_path: submission.txt

@@ -1,7 +1,7 @@
 # The native CausalTraj model (variant E) map-less and BEV-less: progressive fusion, dual-scale fusion,
 # the zero-history counterfactual; no backdoor (no map tokens to stratify).
 #   causaltraj fit  --config configs/ethucy/causaltraj.yaml --data.scene eth            # resume a killed run: add --ckpt_path last
-#   causaltraj test --config configs/ethucy/causaltraj.yaml --data.scene eth --ckpt_path runs/ethucy/causaltraj/checkpoints/best.ckpt
+#   causaltraj test --config configs/ethucy/causaltraj.yaml --data.scene eth --ckpt_path runs/ethucy/causaltraj/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/minADE_20 (patience 3), best checkpoint kept. See docs/real_data.md for results.
 seed_everything: 0
@@ -39,7 +39,7 @@ model:
 data:
   class_path: causaltraj.data.ethucy.EthUcyDataModule
   init_args:
-    root: ../shared/data/ethucy
+    root: data/ethucy
     scene: eth
     history_steps: 8
     future_steps: 12
@@ -59,17 +59,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ethucy/causaltraj
+  default_root_dir: runs/ethucy/causaltraj  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/ethucy/causaltraj
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/ethucy/causaltraj/checkpoints
       filename: best
       monitor: val/minADE_20
       mode: min

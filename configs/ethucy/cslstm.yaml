@@ -1,7 +1,7 @@
 # CS-LSTM (convolutional social pooling, 13 x 3 occupancy grid around the target) with 20 unlabelled
 # longitudinal 'maneuver' modes trained winner-takes-all (ETH/UCY has no maneuver labels), best of 20.
 #   causaltraj fit  --config configs/ethucy/cslstm.yaml --data.scene eth            # resume a killed run: add --ckpt_path last
-#   causaltraj test --config configs/ethucy/cslstm.yaml --data.scene eth --ckpt_path runs/ethucy/cslstm/checkpoints/best.ckpt
+#   causaltraj test --config configs/ethucy/cslstm.yaml --data.scene eth --ckpt_path runs/ethucy/cslstm/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/minADE_20 (patience 3), best checkpoint kept. See docs/real_data.md for results.
 seed_everything: 0
@@ -30,7 +30,7 @@ model:
 data:
   class_path: causaltraj.data.ethucy.EthUcyDataModule
   init_args:
-    root: ../shared/data/ethucy
+    root: data/ethucy
     scene: eth
     history_steps: 8
     future_steps: 12
@@ -50,17 +50,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ethucy/cslstm
+  default_root_dir: runs/ethucy/cslstm  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/ethucy/cslstm
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/ethucy/cslstm/checkpoints
       filename: best
       monitor: val/minADE_20
       mode: min

@@ -1,6 +1,6 @@
 # CS-LSTM of cslstm.yaml in CausalWrapper (zero counterfactual, learned combination; no map, so no backdoor).
 #   causaltraj fit  --config configs/ethucy/cslstm_causal.yaml --data.scene eth            # resume a killed run: add --ckpt_path last
-#   causaltraj test --config configs/ethucy/cslstm_causal.yaml --data.scene eth --ckpt_path runs/ethucy/cslstm_causal/checkpoints/best.ckpt
+#   causaltraj test --config configs/ethucy/cslstm_causal.yaml --data.scene eth --ckpt_path runs/ethucy/cslstm_causal/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/minADE_20 (patience 3), best checkpoint kept. See docs/real_data.md for results.
 seed_everything: 0
@@ -36,7 +36,7 @@ model:
 data:
   class_path: causaltraj.data.ethucy.EthUcyDataModule
   init_args:
-    root: ../shared/data/ethucy
+    root: data/ethucy
     scene: eth
     history_steps: 8
     future_steps: 12
@@ -56,17 +56,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ethucy/cslstm_causal
+  default_root_dir: runs/ethucy/cslstm_causal  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/ethucy/cslstm_causal
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/ethucy/cslstm_causal/checkpoints
       filename: best
       monitor: val/minADE_20
       mode: min

@@ -9,11 +9,11 @@ model:
       class_path: causaltraj.baselines.ConstantVelocity
       init_args:
         future_steps: 12
-    eval_modes: [1, 20]
+    eval_modes: [1]  # one mode: best-of-20 tables report its minADE_1 (k ≤ num_modes is reported)
 data:
   class_path: causaltraj.data.ethucy.EthUcyDataModule
   init_args:
-    root: ../shared/data/ethucy
+    root: data/ethucy
     scene: eth
     history_steps: 8
     future_steps: 12
@@ -25,7 +25,4 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/ethucy/cv
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ethucy/cv, name: logs}
+  default_root_dir: runs/ethucy/cv  # every run: a folder of its own in here (version_N or --run_name)

@@ -1,7 +1,7 @@
 # Multimodal GRU (20 modes, best-of-20) on ETH/UCY, leave one scene out; train on the other scenes'
 # train/ files, select the checkpoint on their val/ files, test on the held-out scene.
 #   causaltraj fit  --config configs/ethucy/gru.yaml --data.scene eth
-#   causaltraj test --config configs/ethucy/gru.yaml --data.scene eth --ckpt_path runs/ethucy/gru/checkpoints/best.ckpt
+#   causaltraj test --config configs/ethucy/gru.yaml --data.scene eth --ckpt_path runs/ethucy/gru/best.ckpt
 # (add --trainer.default_root_dir / checkpoint dirpath per scene when training several scenes)
 # Training: augmentation (rotation about the target, mirror), early stopping (patience 3).
 seed_everything: 0
@@ -32,7 +32,7 @@ model:
 data:
   class_path: causaltraj.data.ethucy.EthUcyDataModule
   init_args:
-    root: ../shared/data/ethucy
+    root: data/ethucy
     scene: eth
     history_steps: 8
     future_steps: 12
@@ -52,17 +52,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ethucy/gru
+  default_root_dir: runs/ethucy/gru  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args:
-      save_dir: runs/ethucy/gru
-      name: logs
   callbacks:
   - class_path: lightning.pytorch.callbacks.ModelCheckpoint
     init_args:
-      dirpath: runs/ethucy/gru/checkpoints
       filename: best
       monitor: val/minADE_20
       mode: min

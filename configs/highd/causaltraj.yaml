@@ -4,7 +4,7 @@
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
 #   causaltraj fit  --config configs/highd/causaltraj.yaml
-#   causaltraj test --config configs/highd/causaltraj.yaml --ckpt_path runs/highd/causaltraj/checkpoints/best.ckpt
+#   causaltraj test --config configs/highd/causaltraj.yaml --ckpt_path runs/highd/causaltraj/best.ckpt
 # or preprocess once (causaltraj preprocess --dataset highd --input ... --output runs/cache) and pass --data.cache <folder>.
 seed_everything: 0
 model:
@@ -54,15 +54,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/highd/causaltraj
+  default_root_dir: runs/highd/causaltraj  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/highd/causaltraj, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/highd/causaltraj/checkpoints
         filename: best
         monitor: val/RMSE_5s
         mode: min

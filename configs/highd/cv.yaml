@@ -29,8 +29,5 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/highd/cv
+  default_root_dir: runs/highd/cv  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/highd/cv, name: logs}

@@ -4,7 +4,7 @@
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
 #   causaltraj fit  --config configs/mocad/cslstm_causal.yaml
-#   causaltraj test --config configs/mocad/cslstm_causal.yaml --ckpt_path runs/mocad/cslstm_causal/checkpoints/best.ckpt
+#   causaltraj test --config configs/mocad/cslstm_causal.yaml --ckpt_path runs/mocad/cslstm_causal/best.ckpt
 # or preprocess once (causaltraj preprocess --dataset mocad --input ... --output runs/cache) and pass --data.cache <folder>.
 seed_everything: 0
 model:
@@ -49,15 +49,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/mocad/cslstm_causal
+  default_root_dir: runs/mocad/cslstm_causal  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/mocad/cslstm_causal, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/mocad/cslstm_causal/checkpoints
         filename: best
         monitor: val/RMSE_5s
         mode: min

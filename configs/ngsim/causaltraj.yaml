@@ -5,7 +5,7 @@
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
 #   causaltraj fit  --config configs/ngsim/causaltraj.yaml
-#   causaltraj test --config configs/ngsim/causaltraj.yaml --ckpt_path runs/ngsim/causaltraj/checkpoints/best.ckpt
+#   causaltraj test --config configs/ngsim/causaltraj.yaml --ckpt_path runs/ngsim/causaltraj/best.ckpt
 # or preprocess once (causaltraj preprocess --dataset ngsim --input ... --output runs/cache) and pass --data.cache <folder>.
 seed_everything: 0
 model:
@@ -43,7 +43,7 @@ data:
   class_path: causaltraj.data.highway_dataset.NgsimDataModule
   init_args:
     files: [data/ngsim]
-    geometry: ../shared/data/ngsim/roadway_geometry/centerlines101.txt
+    geometry: data/ngsim/roadway_geometry/centerlines101.txt
     cache_root: runs/cache
     map_source: geometry
     with_bev: true
@@ -55,15 +55,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ngsim/causaltraj
+  default_root_dir: runs/ngsim/causaltraj  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ngsim/causaltraj, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/ngsim/causaltraj/checkpoints
         filename: best
         monitor: val/RMSE_5s
         mode: min

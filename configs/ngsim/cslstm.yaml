@@ -3,7 +3,7 @@
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
 #   causaltraj fit  --config configs/ngsim/cslstm.yaml
-#   causaltraj test --config configs/ngsim/cslstm.yaml --ckpt_path runs/ngsim/cslstm/checkpoints/best.ckpt
+#   causaltraj test --config configs/ngsim/cslstm.yaml --ckpt_path runs/ngsim/cslstm/best.ckpt
 # or preprocess once (causaltraj preprocess --dataset ngsim --input ... --output runs/cache) and pass --data.cache <folder>.
 seed_everything: 0
 model:
@@ -30,7 +30,7 @@ data:
   class_path: causaltraj.data.highway_dataset.NgsimDataModule
   init_args:
     files: [data/ngsim]
-    geometry: ../shared/data/ngsim/roadway_geometry/centerlines101.txt
+    geometry: data/ngsim/roadway_geometry/centerlines101.txt
     cache_root: runs/cache
     map_source: none
     with_bev: false
@@ -42,15 +42,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ngsim/cslstm
+  default_root_dir: runs/ngsim/cslstm  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ngsim/cslstm, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/ngsim/cslstm/checkpoints
         filename: best
         monitor: val/RMSE_5s
         mode: min

@@ -18,7 +18,7 @@ data:
   class_path: causaltraj.data.highway_dataset.NgsimDataModule
   init_args:
     files: [data/ngsim]
-    geometry: ../shared/data/ngsim/roadway_geometry/centerlines101.txt
+    geometry: data/ngsim/roadway_geometry/centerlines101.txt
     cache_root: runs/cache
     map_source: none
     with_bev: false
@@ -29,8 +29,5 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/ngsim/cv
+  default_root_dir: runs/ngsim/cv  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ngsim/cv, name: logs}

@@ -4,7 +4,7 @@
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
 #   causaltraj fit  --config configs/ngsim_i80/cslstm.yaml
-#   causaltraj test --config configs/ngsim_i80/cslstm.yaml --ckpt_path runs/ngsim_i80/cslstm/checkpoints/best.ckpt
+#   causaltraj test --config configs/ngsim_i80/cslstm.yaml --ckpt_path runs/ngsim_i80/cslstm/best.ckpt
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.highway.HighwayTask
@@ -29,7 +29,7 @@ model:
 data:
   class_path: causaltraj.data.highway_dataset.NgsimI80DataModule
   init_args:
-    files: [../shared/data/ngsim/i80_emd_reconstructed_carfollowing/df.parquet]
+    files: [data/ngsim/i80_emd_reconstructed_carfollowing/df.parquet]
     map_source: none
     with_bev: false
     history_steps: 16
@@ -40,15 +40,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/ngsim_i80/cslstm
+  default_root_dir: runs/ngsim_i80/cslstm  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ngsim_i80/cslstm, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/ngsim_i80/cslstm/checkpoints
         filename: best
         monitor: val/RMSE_5s
         mode: min

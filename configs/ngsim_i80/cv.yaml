@@ -16,7 +16,7 @@ model:
 data:
   class_path: causaltraj.data.highway_dataset.NgsimI80DataModule
   init_args:
-    files: [../shared/data/ngsim/i80_emd_reconstructed_carfollowing/df.parquet]
+    files: [data/ngsim/i80_emd_reconstructed_carfollowing/df.parquet]
     map_source: none
     with_bev: false
     history_steps: 16
@@ -26,8 +26,5 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/ngsim_i80/cv
+  default_root_dir: runs/ngsim_i80/cv  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/ngsim_i80/cv, name: logs}

@@ -4,8 +4,8 @@
 # Trainable parameters must stay <= 0.28 M: causaltraj bench --config configs/nuscenes/causaltraj.yaml --threads 1
 # The BEV raster: 6 channels (devkit static layers RGB + faded agent boxes RGB), 32 x 32 at 1 m/px.
 #   causaltraj fit     --config configs/nuscenes/causaltraj.yaml --data.dataroot /data/sets/nuscenes
-#   causaltraj test    --config configs/nuscenes/causaltraj.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/causaltraj/checkpoints/best.ckpt
-#   causaltraj predict --config configs/nuscenes/causaltraj.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/causaltraj/checkpoints/best.ckpt
+#   causaltraj test    --config configs/nuscenes/causaltraj.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/causaltraj/best.ckpt
+#   causaltraj predict --config configs/nuscenes/causaltraj.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/causaltraj/best.ckpt
 # Region generalisation: --data.regions [boston-seaport] --data.test_regions [singapore-onenorth,singapore-queenstown,singapore-hollandvillage]
 # Agent features x y vx vy ax ay heading_cos heading_sin yaw_rate (9); map point features
 # x y tx ty is_stop_line is_crosswalk is_connector (7).
@@ -60,15 +60,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 10.0
-  default_root_dir: runs/nuscenes/causaltraj
+  default_root_dir: runs/nuscenes/causaltraj  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/nuscenes/causaltraj, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/nuscenes/causaltraj/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min
@@ -76,4 +72,4 @@ trainer:
         enable_version_counter: false
     - class_path: causaltraj.eval.nuscenes_submission.NuScenesSubmissionWriter
       init_args:
-        output_path: runs/nuscenes/causaltraj/submission.json
+        output_path: submission.json

@@ -30,11 +30,8 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/nuscenes/cv
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/nuscenes/cv, name: logs}
+  default_root_dir: runs/nuscenes/cv  # every run: a folder of its own in here (version_N or --run_name)
   callbacks:
     - class_path: causaltraj.eval.nuscenes_submission.NuScenesSubmissionWriter
       init_args:
-        output_path: runs/nuscenes/cv/submission.json
+        output_path: submission.json

@@ -1,8 +1,8 @@
 # Multimodal GRU encoder–decoder (target, neighbours, lane segments; 10 modes) on the nuScenes
 # prediction challenge. Fit on `train`, select on `train_val`, test/predict on `val` (PGP's usage).
 #   causaltraj fit     --config configs/nuscenes/gru.yaml --data.dataroot /data/sets/nuscenes
-#   causaltraj test    --config configs/nuscenes/gru.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru/checkpoints/best.ckpt
-#   causaltraj predict --config configs/nuscenes/gru.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru/checkpoints/best.ckpt
+#   causaltraj test    --config configs/nuscenes/gru.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru/best.ckpt
+#   causaltraj predict --config configs/nuscenes/gru.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru/best.ckpt
 # Region generalisation: --data.regions [boston-seaport] --data.test_regions [singapore-onenorth,singapore-queenstown,singapore-hollandvillage]
 # Agent features x y vx vy ax ay heading_cos heading_sin yaw_rate (9); map point features
 # x y tx ty is_stop_line is_crosswalk is_connector (7).
@@ -47,15 +47,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 10.0
-  default_root_dir: runs/nuscenes/gru
+  default_root_dir: runs/nuscenes/gru  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/nuscenes/gru, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/nuscenes/gru/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min
@@ -63,4 +59,4 @@ trainer:
         enable_version_counter: false
     - class_path: causaltraj.eval.nuscenes_submission.NuScenesSubmissionWriter
       init_args:
-        output_path: runs/nuscenes/gru/submission.json
+        output_path: submission.json

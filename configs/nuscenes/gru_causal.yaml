@@ -2,8 +2,8 @@
 # backdoor over its lane-segment tokens (3 strata), zero counterfactual on the target token,
 # subtraction in context space (as configs/synthetic/gru_causal.yaml).
 #   causaltraj fit     --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes
-#   causaltraj test    --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru_causal/checkpoints/best.ckpt
-#   causaltraj predict --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru_causal/checkpoints/best.ckpt
+#   causaltraj test    --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru_causal/best.ckpt
+#   causaltraj predict --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru_causal/best.ckpt
 # Region generalisation: --data.regions [boston-seaport] --data.test_regions [singapore-onenorth,singapore-queenstown,singapore-hollandvillage]
 # Agent features x y vx vy ax ay heading_cos heading_sin yaw_rate (9); map point features
 # x y tx ty is_stop_line is_crosswalk is_connector (7).
@@ -57,15 +57,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 10.0
-  default_root_dir: runs/nuscenes/gru_causal
+  default_root_dir: runs/nuscenes/gru_causal  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/nuscenes/gru_causal, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/nuscenes/gru_causal/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min
@@ -73,4 +69,4 @@ trainer:
         enable_version_counter: false
     - class_path: causaltraj.eval.nuscenes_submission.NuScenesSubmissionWriter
       init_args:
-        output_path: runs/nuscenes/gru_causal/submission.json
+        output_path: submission.json

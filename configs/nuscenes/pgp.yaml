@@ -3,8 +3,8 @@
 # K-means of 200 sampled trajectories (PGP: 1000 samples, 32 attention heads; reduced for memory, see
 # docs/pgp.md). Fit on `train`, select on `train_val`, test/predict on `val` (PGP's usage).
 #   causaltraj fit     --config configs/nuscenes/pgp.yaml --data.dataroot /data/sets/nuscenes
-#   causaltraj test    --config configs/nuscenes/pgp.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp/checkpoints/best.ckpt
-#   causaltraj predict --config configs/nuscenes/pgp.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp/checkpoints/best.ckpt
+#   causaltraj test    --config configs/nuscenes/pgp.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp/best.ckpt
+#   causaltraj predict --config configs/nuscenes/pgp.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp/best.ckpt
 # Agent features x y vx vy ax ay heading_cos heading_sin yaw_rate (9); map point features
 # x y tx ty is_stop_line is_crosswalk is_connector (7).
 seed_everything: 0
@@ -52,15 +52,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 10.0
-  default_root_dir: runs/nuscenes/pgp
+  default_root_dir: runs/nuscenes/pgp  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/nuscenes/pgp, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/nuscenes/pgp/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min
@@ -68,4 +64,4 @@ trainer:
         enable_version_counter: false
     - class_path: causaltraj.eval.nuscenes_submission.NuScenesSubmissionWriter
       init_args:
-        output_path: runs/nuscenes/pgp/submission.json
+        output_path: submission.json

@@ -2,8 +2,8 @@
 # over its lane-node encodings (3 strata, traversals shared), zero counterfactual on the target encoding
 # (node encodings, traversals and z kept), subtraction on the per-traversal decoder context.
 #   causaltraj fit     --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes
-#   causaltraj test    --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp_causal/checkpoints/best.ckpt
-#   causaltraj predict --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp_causal/checkpoints/best.ckpt
+#   causaltraj test    --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp_causal/best.ckpt
+#   causaltraj predict --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp_causal/best.ckpt
 # Agent features x y vx vy ax ay heading_cos heading_sin yaw_rate (9); map point features
 # x y tx ty is_stop_line is_crosswalk is_connector (7).
 seed_everything: 0
@@ -60,15 +60,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 10.0
-  default_root_dir: runs/nuscenes/pgp_causal
+  default_root_dir: runs/nuscenes/pgp_causal  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/nuscenes/pgp_causal, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/nuscenes/pgp_causal/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min
@@ -76,4 +72,4 @@ trainer:
         enable_version_counter: false
     - class_path: causaltraj.eval.nuscenes_submission.NuScenesSubmissionWriter
       init_args:
-        output_path: runs/nuscenes/pgp_causal/submission.json
+        output_path: submission.json

@@ -1,12 +1,12 @@
 # The native CausalTraj model (paper, all components; variant E) on the synthetic benchmark, trained in
 # one stage (joint). Two-step strategy of the paper, from the same config (README, "The native model"):
-#   step 1: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage=backdoor
-#           cp runs/synthetic/causaltraj/checkpoints/best.ckpt runs/synthetic/causaltraj_step1.ckpt
+#   step 1: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage=backdoor \
+#             --run_name step1
 #   step 2: causaltraj fit --config configs/synthetic/causaltraj.yaml --model.init_args.model.init_args.stage=causal \
-#             --model.init_args.init_weights=runs/synthetic/causaltraj_step1.ckpt
+#             --model.init_args.init_weights=runs/synthetic/causaltraj/step1/checkpoints/best.ckpt
 # Ablations: --model.init_args.model.init_args.variant A|B|C|D.
 #   causaltraj fit  --config configs/synthetic/causaltraj.yaml
-#   causaltraj test --config configs/synthetic/causaltraj.yaml --ckpt_path runs/synthetic/causaltraj/checkpoints/best.ckpt --data.test_split shifted
+#   causaltraj test --config configs/synthetic/causaltraj.yaml --ckpt_path runs/synthetic/causaltraj/best.ckpt --data.test_split shifted
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -28,7 +28,7 @@ model:
         progressive_stages: 2
         stage: joint
         intention_weight: 0.5
-    eval_modes: [1, 5, 10]
+    eval_modes: [1, 5]  # k ≤ num_modes (larger k would not be reported)
     optimizer:
       class_path: torch.optim.AdamW
       init_args: {lr: 0.002, weight_decay: 0.0001}
@@ -54,15 +54,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/causaltraj
+  default_root_dir: runs/synthetic/causaltraj  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/causaltraj, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/causaltraj/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

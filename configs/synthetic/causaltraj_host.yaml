@@ -1,7 +1,7 @@
 # The native model's host alone (encoders, multi-view attention, progressive and dual-scale fusion,
 # decoder) without any causal intervention: the unwrapped reference for causaltraj.yaml.
 #   causaltraj fit  --config configs/synthetic/causaltraj_host.yaml
-#   causaltraj test --config configs/synthetic/causaltraj_host.yaml --ckpt_path runs/synthetic/causaltraj_host/checkpoints/best.ckpt --data.test_split shifted
+#   causaltraj test --config configs/synthetic/causaltraj_host.yaml --ckpt_path runs/synthetic/causaltraj_host/best.ckpt --data.test_split shifted
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -17,7 +17,7 @@ model:
         bev_channels: 3
         progressive_stages: 2
         dual_scale: true
-    eval_modes: [1, 5, 10]
+    eval_modes: [1, 5]  # k ≤ num_modes (larger k would not be reported)
     optimizer:
       class_path: torch.optim.AdamW
       init_args: {lr: 0.002, weight_decay: 0.0001}
@@ -43,15 +43,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/causaltraj_host
+  default_root_dir: runs/synthetic/causaltraj_host  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/causaltraj_host, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/causaltraj_host/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

@@ -1,7 +1,7 @@
 # CS-LSTM (convolutional social pooling over an occupancy grid around the target; no map input),
 # 3 lateral x 3 longitudinal maneuvers = 9 modes, on the synthetic benchmark.
 #   causaltraj fit  --config configs/synthetic/cslstm.yaml
-#   causaltraj test --config configs/synthetic/cslstm.yaml --ckpt_path runs/synthetic/cslstm/checkpoints/best.ckpt --data.test_split shifted
+#   causaltraj test --config configs/synthetic/cslstm.yaml --ckpt_path runs/synthetic/cslstm/best.ckpt --data.test_split shifted
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -15,7 +15,7 @@ model:
     loss:
       class_path: causaltraj.tasks.TrajectoryLoss
       init_args: {mode_selection: maneuver}
-    eval_modes: [1, 5, 10]
+    eval_modes: [1, 5]  # k ≤ num_modes (larger k would not be reported)
     optimizer:
       class_path: torch.optim.AdamW
       init_args: {lr: 0.002, weight_decay: 0.0001}
@@ -40,15 +40,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/cslstm
+  default_root_dir: runs/synthetic/cslstm  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/cslstm, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/cslstm/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

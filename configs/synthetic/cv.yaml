@@ -27,7 +27,4 @@ trainer:
   max_epochs: 1
   accelerator: cpu
   devices: 1
-  default_root_dir: runs/synthetic/cv
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/cv, name: logs}
+  default_root_dir: runs/synthetic/cv  # every run: a folder of its own in here (version_N or --run_name)

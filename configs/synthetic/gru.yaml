@@ -1,6 +1,6 @@
 # Multimodal GRU encoder–decoder on the synthetic confounded-traffic benchmark (2 CPU cores: ~3 min).
 #   causaltraj fit  --config configs/synthetic/gru.yaml
-#   causaltraj test --config configs/synthetic/gru.yaml --ckpt_path runs/synthetic/gru/checkpoints/best.ckpt --data.test_split shifted
+#   causaltraj test --config configs/synthetic/gru.yaml --ckpt_path runs/synthetic/gru/best.ckpt --data.test_split shifted
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -14,7 +14,7 @@ model:
         agent_features: 6
         map_features: 8
         use_map: true
-    eval_modes: [1, 5, 10]
+    eval_modes: [1, 5]  # k ≤ num_modes (larger k would not be reported)
     optimizer:
       class_path: torch.optim.AdamW
       init_args: {lr: 0.002, weight_decay: 0.0001}
@@ -39,15 +39,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/gru
+  default_root_dir: runs/synthetic/gru  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/gru, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/gru/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

@@ -1,6 +1,6 @@
 # In-domain reference: the GRU of gru.yaml trained on the *shifted* domain (test_split iid = shifted scenes).
 #   causaltraj fit  --config configs/synthetic/gru_trained_on_shifted.yaml
-#   causaltraj test --config configs/synthetic/gru_trained_on_shifted.yaml --ckpt_path runs/synthetic/gru_trained_on_shifted/checkpoints/best.ckpt
+#   causaltraj test --config configs/synthetic/gru_trained_on_shifted.yaml --ckpt_path runs/synthetic/gru_trained_on_shifted/best.ckpt
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -14,7 +14,7 @@ model:
         agent_features: 6
         map_features: 8
         use_map: true
-    eval_modes: [1, 5, 10]
+    eval_modes: [1, 5]  # k ≤ num_modes (larger k would not be reported)
     optimizer:
       class_path: torch.optim.AdamW
       init_args: {lr: 0.002, weight_decay: 0.0001}
@@ -40,15 +40,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/gru_trained_on_shifted
+  default_root_dir: runs/synthetic/gru_trained_on_shifted  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/gru_trained_on_shifted, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/gru_trained_on_shifted/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

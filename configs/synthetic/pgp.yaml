@@ -2,7 +2,7 @@
 # the map polylines (nodes = 10-point pieces, 18 m), 100 sampled traversals / trajectories per scene
 # (PGP: 1000 on a GPU), K = 10 modes by K-means, min-ADE_10 + 0.5 x behaviour cloning.
 #   causaltraj fit  --config configs/synthetic/pgp.yaml
-#   causaltraj test --config configs/synthetic/pgp.yaml --ckpt_path runs/synthetic/pgp/checkpoints/best.ckpt --data.test_split shifted
+#   causaltraj test --config configs/synthetic/pgp.yaml --ckpt_path runs/synthetic/pgp/best.ckpt --data.test_split shifted
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -42,15 +42,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/pgp
+  default_root_dir: runs/synthetic/pgp  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/pgp, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/pgp/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

@@ -2,7 +2,7 @@
 # the traversals are sampled once from the factual policy and shared), zero counterfactual on the target
 # encoding (node encodings, traversals and z kept), subtraction on the per-traversal decoder context.
 #   causaltraj fit  --config configs/synthetic/pgp_causal.yaml
-#   causaltraj test --config configs/synthetic/pgp_causal.yaml --ckpt_path runs/synthetic/pgp_causal_causal/checkpoints/best.ckpt --data.test_split shifted
+#   causaltraj test --config configs/synthetic/pgp_causal.yaml --ckpt_path runs/synthetic/pgp_causal/best.ckpt --data.test_split shifted
 seed_everything: 0
 model:
   class_path: causaltraj.tasks.TrajectoryTask
@@ -51,15 +51,11 @@ trainer:
   accelerator: auto
   devices: 1
   gradient_clip_val: 5.0
-  default_root_dir: runs/synthetic/pgp_causal
+  default_root_dir: runs/synthetic/pgp_causal  # every run: a folder of its own in here (version_N or --run_name)
   log_every_n_steps: 20
-  logger:
-    class_path: lightning.pytorch.loggers.CSVLogger
-    init_args: {save_dir: runs/synthetic/pgp_causal, name: logs}
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/synthetic/pgp_causal/checkpoints
         filename: best
         monitor: val/minADE_5
         mode: min

@@ -314,7 +314,7 @@ def test_causaltraj_predict_writes_a_devkit_submission(root, tmp_path, monkeypat
     monkeypatch.chdir(tmp_path)
     config = Path(__file__).resolve().parents[2] / "configs" / "nuscenes" / "cv.yaml"
     assert main(["predict", "--config", str(config), *fx.cli_overrides(tmp_path / "fx")]) == 0
-    path = tmp_path / "runs" / "nuscenes" / "cv" / "submission.json"
+    path = tmp_path / "runs" / "nuscenes" / "cv" / "version_0" / "submission.json"
     sub = json.loads(path.read_text())
     assert len(sub) == 26 and set(sub[0]) == {"instance", "sample", "prediction", "probabilities"}
     assert np.array(sub[0]["prediction"]).shape == (1, 12, 2) and sub[0]["probabilities"] == [1.0]

@@ -171,7 +171,7 @@ def test_predict_writes_a_submission_matching_the_input(tmp_path, monkeypatch):
     config = REPO / "configs" / "apolloscape" / "cv.yaml"
     assert main(["predict", "--config", str(config), "--data.predict_file", str(pred_file),
                  "--trainer.enable_progress_bar", "false"]) == 0
-    out = tmp_path / "runs" / "apolloscape" / "cv" / "submission.txt"
+    out = tmp_path / "runs" / "apolloscape" / "cv" / "version_0" / "submission.txt"
     rows = np.loadtxt(out, ndmin=2)
     assert rows.shape[1] == 5
     # one line per object of each sequence's last frame and each of its 6 future frames, in frame order

@@ -18,7 +18,8 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
                  "--out", str(tmp_path / "cmp"), *TINY])
     assert code == 0
     assert (tmp_path / "cmp" / "gru_causal" / "checkpoints" / "best.ckpt").is_file()
-    assert not (tmp_path / "runs" / "synthetic" / "gru" / "checkpoints").exists()
+    assert list((tmp_path / "cmp" / "gru_causal").glob("logs/version_*/metrics.csv"))
+    assert not (tmp_path / "runs").exists()  # logs and checkpoints under --out only
     rows = list(csv.DictReader((tmp_path / "cmp" / "compare.csv").open()))
     assert [(r["model"], r["split"]) for r in rows] == [
         ("gru", "iid"), ("gru", "shifted"), ("gru_causal", "iid"), ("gru_causal", "shifted"),
@@ -32,6 +33,8 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
     assert ok[("gru", "iid")]["rel_minADE_5"] == ""
     assert ok[("broken", "iid")]["error"] and ok[("broken", "iid")]["minADE_5"] == ""
     assert "minADE_5" not in {k for k, v in ok[("gru_k3", "iid")].items() if v}  # 3 modes: no minADE_5
+    # ... and gru.yaml's checkpoint monitors val/minADE_5: refused before training, saying why
+    assert "never logs that key" in ok[("gru_k3", "iid")]["error"]
     md = (tmp_path / "cmp" / "compare.md").read_text()
     assert "| gru_causal | iid |" in md and "broken" in md and "gap" in md
     # the iid and shifted test sets differ, so the metrics do too

@@ -25,7 +25,9 @@ def test_sweep_runs_skips_and_summarises(tmp_path):
     assert len(results) == 8  # 2 configs × 2 splits × 2 seeds
     gru = [json.loads((out / "gru" / "iid" / f"seed{s}" / "result.json").read_text()) for s in (0, 1)]
     assert gru[0]["metrics"]["minADE_5"] != gru[1]["metrics"]["minADE_5"]  # seeds differ
-    assert (out / "gru" / "iid" / "seed0" / "runs" / "synthetic" / "gru" / "checkpoints" / "last.ckpt").is_file()
+    run = out / "gru" / "iid" / "seed0"
+    assert (run / "checkpoints" / "last.ckpt").is_file() and list(run.glob("logs/version_*/metrics.csv"))
+    assert not (run / "runs").exists()  # logs and checkpoints in the sweep's own folder, nowhere else
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert len(rows) == 8 and {r["axis"] for r in rows} == {"iid", "shifted"}
     summary = (out / "summary.md").read_text()

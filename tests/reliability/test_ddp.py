@@ -63,7 +63,9 @@ def test_ddp_two_processes_report_the_single_process_metrics(tmp_path):
     # from the batch-size-weighted mean the epoch value must be
     run_cli(fit_dir, "fit", "--config", config, *DATA, *DDP, "--data.num_train", "60", "--trainer.max_epochs", "2",
             f"--trainer.callbacks+={recorder}")
-    ckpt = fit_dir / "runs" / "synthetic" / "gru" / "checkpoints" / "best.ckpt"
+    ckpt = fit_dir / "runs" / "synthetic" / "gru" / "version_0" / "checkpoints" / "best.ckpt"
+    assert sorted(p.name for p in (fit_dir / "runs" / "synthetic" / "gru").iterdir()) == [
+        "best.ckpt", "last.ckpt", "version_0"]  # both processes wrote into one run folder
     assert ckpt.is_file()
     rows = logged_metrics(fit_dir / "runs")
     ddp_val = last_with(rows, "val/minADE_5")

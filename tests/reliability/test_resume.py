@@ -31,6 +31,8 @@ from causaltraj.tasks import TrajectoryTask
 from tests.reliability.cli_runs import CONFIGS, command, env, last_with, logged_metrics, run_cli
 
 CONFIG = str(CONFIGS / "gru_causal.yaml")
+#: the checkpoints folder of the first run in a working directory
+CKPTS = Path("runs") / "synthetic" / "gru_causal" / "version_0" / "checkpoints"
 SMALL = ["--data.num_train", "64", "--data.num_val", "16", "--data.num_test", "37", "--data.batch_size", "8",
          "--trainer.enable_progress_bar", "false", "--trainer.accelerator", "cpu", "--trainer.devices", "1"]
 #: 8 batches per epoch, 3 epochs = 24 steps; "last" is written every 4 steps (mid-epoch at 4, 12, 20)
@@ -41,7 +43,7 @@ trainer:
     - class_path: causaltraj.io.AtomicCheckpointIO
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args: {dirpath: ckpts, filename: "step{step}", every_n_train_steps: 4, save_last: true,
+      init_args: {filename: "step{step}", every_n_train_steps: 4, save_last: true,
                   enable_version_counter: false}
     - class_path: causaltraj.io.RNGStateCheckpoint
 """
@@ -71,7 +73,7 @@ def test_same_seed_gives_identical_metrics(tmp_path, monkeypatch):
         monkeypatch.chdir(run)
         args = ["--config", CONFIG, *SMALL, "--trainer.max_epochs", "1"]
         assert main(["fit", *args]) == 0
-        ckpt = run / "runs" / "synthetic" / "gru_causal" / "checkpoints" / "last.ckpt"
+        ckpt = run / "runs" / "synthetic" / "gru_causal" / "last.ckpt"
         assert main(["test", *args, "--ckpt_path", str(ckpt)]) == 0
         results.append(last_with(logged_metrics(run / "runs"), "test/minADE_5"))
     assert results[0] == results[1]
@@ -82,7 +84,7 @@ def test_same_seed_gives_identical_metrics(tmp_path, monkeypatch):
 def test_killed_mid_epoch_run_resumes_to_the_uninterrupted_result(tmp_path):
     straight = tmp_path / "straight"
     run_cli(straight, "fit", "--config", CONFIG, "--config", _fragment(straight, RESUMABLE), *SMALL)
-    straight_last = torch.load(straight / "ckpts" / "last.ckpt", weights_only=False)
+    straight_last = torch.load(straight / CKPTS / "last.ckpt", weights_only=False)
     assert straight_last["global_step"] == 24
 
     killed = tmp_path / "killed"
@@ -99,19 +101,19 @@ def test_killed_mid_epoch_run_resumes_to_the_uninterrupted_result(tmp_path):
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     assert marker.read_text().split() == ["1", "5"]  # killed in epoch 1 after its 6th batch
-    interrupted = torch.load(killed / "ckpts" / "last.ckpt", weights_only=False)
+    interrupted = torch.load(killed / CKPTS / "last.ckpt", weights_only=False)
     assert interrupted["global_step"] == 12  # mid-epoch: epoch 1, batch 4 of 8
     assert interrupted["loops"]["fit_loop"]["state_dict"]["combined_loader"] == [{"epoch": 1, "batches": 4}]
-    assert not list((killed / "ckpts").glob("*.tmp"))
+    assert not list((killed / CKPTS).glob("*.tmp"))
 
     run_cli(killed, "fit", "--config", CONFIG, "--config", _fragment(killed, RESUMABLE), *SMALL,
             "--ckpt_path", "last")
-    resumed_last = torch.load(killed / "ckpts" / "last.ckpt", weights_only=False)
+    resumed_last = torch.load(killed / CKPTS / "last.ckpt", weights_only=False)
     assert resumed_last["global_step"] == 24
     for key, value in straight_last["state_dict"].items():
         assert torch.equal(resumed_last["state_dict"][key], value), key
-    straight_metrics = _test_metrics(tmp_path / "test_straight", straight / "ckpts" / "last.ckpt")
-    resumed_metrics = _test_metrics(tmp_path / "test_resumed", killed / "ckpts" / "last.ckpt")
+    straight_metrics = _test_metrics(tmp_path / "test_straight", straight / CKPTS / "last.ckpt")
+    resumed_metrics = _test_metrics(tmp_path / "test_resumed", killed / CKPTS / "last.ckpt")
     assert resumed_metrics == straight_metrics
 
 
