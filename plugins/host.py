@@ -1,4 +1,4 @@
-"""The host protocol of the causal plug-in: encode → fuse → decode (DESIGN.md, "Predictors and the plug-in").
+"""The host protocol of the causal plug-in: encode → fuse → decode (README, "Wrap your own predictor").
 
 A host predictor exposes
 

@@ -5,10 +5,11 @@
 # interruption; finished runs are skipped and an interrupted one continues from its last checkpoint.
 # One thread per run (a 2-core machine); the two parts can run side by side. Each summary.md ends with
 # paired differences (X vs X_causal, native D vs E) over runs with the same seed and scene.
-# Usage: scripts/real_data_tables.sh [SHARED_DATA_DIR [apolloscape|ethucy|all]]   (default ../shared/data all)
+# Usage: scripts/real_data_tables.sh [DATA_DIR [apolloscape|ethucy|all]]   (default: data all; DATA_DIR holds
+# apolloscape/ and ethucy/ in the layouts of docs/data/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA=${1:-../shared/data}
+DATA=${1:-data}
 PART=${2:-all}
 export OMP_NUM_THREADS=1
 APOLLO=(--data.root "$DATA/apolloscape/prediction_train" --data.predict_file "$DATA/apolloscape/prediction_test/prediction_test.txt")

@@ -20,7 +20,7 @@ Samples (one per target object and window):
 Target frame (batch.py contract): origin = the target's last observed position; heading = the
 direction of its motion over the observed frames (last observed position minus the earliest
 observed one, when that displacement is ≥ ``MIN_MOTION`` m), else the annotated heading. The
-annotated ``heading`` column is *not* a reliable direction of travel: on the shared training files
+annotated ``heading`` column is *not* a reliable direction of travel: on the 43 training files
 it agrees with the motion of moving vehicles only up to 90° and 180° ambiguities (box yaw), so it
 is used only as a fallback for (nearly) static objects and as an input feature.
 
@@ -54,6 +54,7 @@ from causaltraj.data.batch import (
     agent_features_from_positions,
     to_target_frame,
 )
+from causaltraj.data.check import data_not_found
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
 from causaltraj.data.text_table import read_table
@@ -313,12 +314,12 @@ class ApolloScapeDataModule(TrajectoryDataModule):
 
     def __init__(
         self,
-        root: str = "../shared/data/apolloscape/prediction_train",
+        root: str = "data/apolloscape/prediction_train",
         train_files: list[str] | None = None,
         val_files: list[str] | None = None,
         test_files: list[str] | None = None,
         test_root: str | None = None,
-        predict_file: str = "../shared/data/apolloscape/prediction_test/prediction_test.txt",
+        predict_file: str = "data/apolloscape/prediction_test/prediction_test.txt",
         history_steps: int = 6,
         future_steps: int = 6,
         window_stride: int = 1,
@@ -352,11 +353,11 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         if split == "test" and self.test_root is not None:
             files = sorted(self.test_root.glob("*.txt"))
             if not files:
-                raise FileNotFoundError(f"ApolloScapeDataModule: no *.txt sequence file in test_root {self.test_root}")
+                raise data_not_found("apolloscape", f"no *.txt sequence file in data.test_root {self.test_root}")
             return files
         if split == "train" and self.train_files is None:
             if not self.root.is_dir():
-                raise FileNotFoundError(f"ApolloScapeDataModule: root {self.root} is not a folder")
+                raise data_not_found("apolloscape", f"data.root {self.root} is not a folder")
             held_out = set(self.val_files + self.test_files)
             return [p for p in sorted(self.root.glob("*.txt")) if p.name not in held_out]
         names = {"train": self.train_files, "val": self.val_files, "test": self.test_files}[split]
@@ -366,7 +367,7 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         paths = [self.root / n for n in names]
         missing = [str(p) for p in paths if not p.is_file()]
         if missing:
-            raise FileNotFoundError(f"ApolloScapeDataModule: {split} files not found: {missing}")
+            raise data_not_found("apolloscape", f"{split} files not found: {missing}")
         return paths
 
     def build_dataset(self, split: Split) -> ApolloScapeDataset:

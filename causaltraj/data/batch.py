@@ -4,7 +4,7 @@ Every dataset yields :class:`TrajectorySample` objects (one target agent each, u
 predictor consumes the :class:`SceneBatch` that :func:`collate_samples` builds from them, padding the
 variable numbers of neighbours, map polylines and polyline points and recording validity masks.
 
-Conventions (DESIGN.md):
+Conventions (the README's "The data contract"):
 
 * All coordinates are metres in the target agent's frame at its last observed step: the target is at
   the origin, heading along +x. ``origin`` and ``heading`` keep the transform back to the dataset's

@@ -35,6 +35,7 @@ from causaltraj.data.batch import (
     agent_features_from_positions,
     to_target_frame,
 )
+from causaltraj.data.check import data_not_found
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.neighbours import nearest_rows
 from causaltraj.data.text_table import read_table
@@ -179,7 +180,7 @@ class EthUcyDataModule(TrajectoryDataModule):
     map_features = None
     dt = DT
 
-    def __init__(self, root: str = "../shared/data/ethucy", scene: str = "eth", history_steps: int = 8,
+    def __init__(self, root: str = "data/ethucy", scene: str = "eth", history_steps: int = 8,
                  future_steps: int = 12, frame_step: int = 10, window_stride: int = 1,
                  max_neighbours: int | None = None, batch_size: int = 128,
                  num_workers: int = 0, pin_memory: bool = False,
@@ -198,10 +199,10 @@ class EthUcyDataModule(TrajectoryDataModule):
     def split_files(self, split: Split) -> list[Path]:
         folder = self.root / self.scene / ("test" if split == "predict" else split)
         if not folder.is_dir():
-            raise FileNotFoundError(f"EthUcyDataModule: {split} folder {folder} not found (data.root = {self.root})")
+            raise data_not_found("ethucy", f"the {split} folder {folder} does not exist (data.root = {self.root})")
         files = sorted(folder.glob("*.txt"))
         if not files:
-            raise FileNotFoundError(f"EthUcyDataModule: no *.txt file in {folder}")
+            raise data_not_found("ethucy", f"no *.txt file in {folder}")
         return files
 
     def build_dataset(self, split: Split) -> EthUcyDataset:

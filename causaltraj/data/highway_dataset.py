@@ -1,4 +1,4 @@
-"""Highway dataset and datamodules (NGSIM, HighD, MoCAD, and the shared real I-80 subset).
+"""Highway dataset and datamodules (NGSIM, HighD, MoCAD, and the real I-80 subset).
 
 :class:`HighwayDataset` turns the index arrays of :class:`~causaltraj.data.highway_samples.HighwaySamples`
 (from a cache or built in-process) into :class:`TrajectorySample`:
@@ -296,7 +296,7 @@ class MocadDataModule(HighwayDataModule):
 
 
 class NgsimI80DataModule(HighwayDataModule):
-    """The real I-80 subset in ``../shared/data`` (EMD-reconstructed car following, metres, 10 Hz,
+    """The real I-80 subset of docs/data/ngsim.md (EMD-reconstructed car following, metres, 10 Hz,
     lanes 1–3) as a tidy parquet table (``data.files``). It has no Global coordinates, hence no
     roadway geometry: its configs are map-less (``map_source: none``). Split: CS-LSTM's vehicle-id
     rule. A class of its own so that tests can tell real-data configs from fixture-backed ones."""

@@ -6,7 +6,7 @@ recording — all as integer index arrays (:class:`HighwaySamples`), which is wh
 and what :class:`~causaltraj.data.highway_dataset.HighwayDataset` gathers from.
 
 The rules are those of the CS-LSTM pipeline (nachiket92/conv-social-pooling, ``preprocess_data.m``
-and its loader; see PROTOCOLS.md), expressed in seconds so that they hold at any raw rate:
+and its loader; summarised in docs/highway.md), expressed in seconds so that they hold at any raw rate:
 
 * **steps**: history = t − 15·s … t, future = t + s … t + 25·s, with s = ``rate_hz / 5`` raw frames
   (16 and 25 steps at 5 Hz). A step whose frame is missing from the track is masked.

@@ -1,5 +1,5 @@
 """NGSIM readers: the official 25-column CSV, the older whitespace ``trajectories-*.txt`` and tidy
-tables (parquet/CSV of vehicle id, frame, local x/y, lane, class in metres, e.g. the shared I-80
+tables (parquet/CSV of vehicle id, frame, local x/y, lane, class in metres, e.g. the real I-80
 EMD-reconstructed subset).
 
 Official CSV (data.transportation.gov, "Next Generation Simulation Vehicle Trajectories"): header
@@ -13,7 +13,7 @@ thousands separators (``"1,156"``). Units are feet, 10 Hz; rows need not be sort
 columns ``Vehicle_ID Frame_ID Total_Frames Global_Time Local_X Local_Y Global_X Global_Y v_Length
 v_Width v_Class v_Vel v_Acc Lane_ID Preceding Following Space_Hdwy Time_Hdwy``, feet.
 
-NGSIM reuses vehicle ids within a file (the shared Peachtree rows have vehicle 70 twice, with
+NGSIM reuses vehicle ids within a file (the Peachtree sample rows have vehicle 70 twice, with
 different ``Total_Frames``), so a track is keyed by (Vehicle_ID, Total_Frames) where that column
 exists. Feet are converted to metres here, once. ``Local_X`` is lateral (increasing to the right of
 travel), ``Local_Y`` longitudinal, ``Lane_ID`` 1 = leftmost: already the road frame of

@@ -1,6 +1,7 @@
-"""Constant velocity on ApolloScape under two scoring rules, to check the reader against PROTOCOLS.md.
+"""Constant velocity on ApolloScape under two scoring rules, to check the reader against the
+reference figures of docs/data/apolloscape.md.
 
-``python -m causaltraj.eval.apolloscape_reference [DIR]`` (default ``../shared/data/apolloscape/prediction_train``)
+``python -m causaltraj.eval.apolloscape_reference [DIR]`` (default ``data/apolloscape/prediction_train``)
 prints a markdown table of per-class ADE/FDE and WSADE/WSFDE of the last-step constant-velocity
 baseline over every window of every sequence file in DIR, scored
 
@@ -8,7 +9,7 @@ baseline over every window of every sequence file in DIR, scored
   with ground truth; FDE at the sixth future frame, objects with ground truth there only
   (what :class:`causaltraj.tasks.apolloscape.ApolloScapeTask` logs);
 * ``per-object``: ADE = mean over objects of each object's mean error over its valid future frames;
-  FDE at each object's last valid future frame (the rule behind the PROTOCOLS.md reference figure).
+  FDE at each object's last valid future frame (the rule behind the commonly quoted reference figure).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def evaluate(root: Path, batch_size: int = 1024) -> dict[str, dict[str, float]]:
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    root = Path(args[0] if args else "../shared/data/apolloscape/prediction_train")
+    root = Path(args[0] if args else "data/apolloscape/prediction_train")
     res = evaluate(root)
     cols = ["samples", "WSADE", "WSFDE", "ADEv", "ADEp", "ADEb", "FDEv", "FDEp", "FDEb"]
     print("| rule | " + " | ".join(cols) + " |")

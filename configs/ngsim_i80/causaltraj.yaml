@@ -1,5 +1,5 @@
 # the native CausalTraj model map-less (no roadway geometry for this data: map_features null, no
-# backdoor strata) with the occupancy BEV, on the real I-80 subset of ../shared/data (EMD-
+# backdoor strata) with the occupancy BEV, on the real I-80 subset (docs/data/ngsim.md; EMD-
 # reconstructed car following, lanes 1-3, metres, 10 Hz).
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.

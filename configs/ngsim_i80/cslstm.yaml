@@ -1,5 +1,5 @@
 # CS-LSTM (3 lateral x 2 longitudinal maneuvers, convolutional social pooling over the 13 x 3 grid),
-# on the real I-80 subset of ../shared/data (EMD-reconstructed car following, lanes 1-3, metres, 10
+# on the real I-80 subset (docs/data/ngsim.md; EMD-reconstructed car following, lanes 1-3, metres, 10
 # Hz).
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
