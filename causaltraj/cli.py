@@ -32,7 +32,7 @@ TOOLS: dict[str, str] = {
     "preprocess": "causaltraj.data.preprocess:main",
     "domain-stats": "causaltraj.eval.domain_statistics:main",
     "eval": "causaltraj.eval.runner:main",
-    "viz": "causaltraj.viz:main",
+    "viz": "causaltraj.viz_cli:main",
     "export": "causaltraj.eval.export:main",
     "memory": "causaltraj.eval.memory:main",
     "sweep": "causaltraj.eval.sweep:main",
@@ -144,6 +144,10 @@ def _run_tool(name: str, argv: list[str]) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    # a user's own module (class_path: my_predictor.MyModel) in the directory causaltraj runs from is
+    # importable, as under `python -m`; appended, so it never shadows an installed package
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
     if not args or args[0] in ("-h", "--help"):
         print(help_text())
         return 0 if args else 2

@@ -221,6 +221,9 @@ class CausalTrajCLI(LightningCLI):
     def before_instantiate_classes(self) -> None:
         cfg = self._config()
         self.base_dir = self._base_dir(cfg)
+        # the outermost folder this run creates, removed again if the run ends having written nothing
+        missing = [p for p in (self.base_dir, *self.base_dir.parents) if str(p) != "." and not p.exists()]
+        self._created_top = missing[-1] if missing else None
         self.run_dir = self._fixed_run_dir or self._choose_run_dir(cfg)
         cfg = self._config()  # _parse_ckpt_path may have replaced the namespace
         if self.subcommand in ("validate", "test", "predict"):
@@ -306,10 +309,22 @@ class CausalTrajCLI(LightningCLI):
         finally:
             os.environ.pop(RUN_DIR_ENV, None)  # the folder was handed to this run's child processes only
             if self.run_dir is not None and self._links and not self._inherited:
-                try:  # a run that wrote nothing (fast_dev_run, failed set-up) leaves no empty folder
-                    self.run_dir.rmdir()
-                except OSError:
-                    pass
+                self._remove_if_empty()
+
+    def _remove_if_empty(self) -> None:
+        """A run that wrote nothing (fast_dev_run, failed set-up) leaves no empty folder behind: its
+        run folder goes, and so do the folders above it that this run created."""
+        inner = sorted((p for p in self.run_dir.rglob("*") if p.is_dir() and not p.is_symlink()),
+                       key=lambda p: len(p.parts), reverse=True)  # empty log folders, deepest first
+        folders = [*inner, self.run_dir]
+        if self._created_top is not None:
+            top = self._created_top.resolve()
+            folders += [p for p in self.run_dir.parents if p.resolve() == top or top in p.resolve().parents]
+        for folder in folders:
+            try:
+                folder.rmdir()
+            except OSError:  # not empty (or already gone): keep it and everything above
+                return
 
     def after_fit(self) -> None:
         cb = self.trainer.checkpoint_callback

@@ -20,7 +20,6 @@ validation epoch.
 
 from __future__ import annotations
 
-import argparse
 import io
 import re
 from collections.abc import Sequence
@@ -256,23 +255,5 @@ def render(config: str, ckpt: str | None, out: Path, num: int = 8, split: str = 
     return paths
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj viz", description=__doc__.split("\n")[0])
-    parser.add_argument("--config", required=True)
-    parser.add_argument("--ckpt", default=None, help="trained weights (default: the config's fresh model)")
-    parser.add_argument("--out", required=True, help="folder for the PNGs")
-    parser.add_argument("--num", type=int, default=8, help="number of scenes (the first ones)")
-    parser.add_argument("--indices", type=int, nargs="*", default=None, help="plot these scenes instead")
-    parser.add_argument("--prefix", default="scene", help="file name prefix")
-    parser.add_argument("--split", default="test", choices=["train", "val", "test", "predict"])
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--dpi", type=int, default=80)
-    parser.add_argument("overrides", nargs="*", help="extra CLI overrides after --")
-    args = parser.parse_args(argv)
-    if args.num < 1:
-        parser.error("--num must be >= 1")
-    paths = render(args.config, args.ckpt, Path(args.out), args.num, args.split, args.seed, args.overrides, args.dpi,
-                   args.indices, args.prefix)
-    for p in paths:
-        print(p)
-    return 0
+# the console command lives in causaltraj.viz_cli (light to import: `causaltraj viz --help` is fast)
+from causaltraj.viz_cli import main  # noqa: F401

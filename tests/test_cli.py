@@ -178,3 +178,45 @@ def test_cli_checkpoints_are_atomic_and_a_truncated_one_is_named(tmp_path, monke
     best.write_bytes(best.read_bytes()[:-100])
     with pytest.raises(CorruptFileError, match="best.ckpt"):
         main(["test", "--config", config, "--ckpt_path", str(best), *quick])
+
+
+def test_a_missing_checkpoint_is_reported_before_any_data_is_generated(tmp_path, monkeypatch, capsys):
+    import zipfile
+
+    monkeypatch.chdir(tmp_path)
+    config = str(ROOT_CONFIGS / "synthetic" / "gru.yaml")
+    assert main(["test", "--config", config, "--ckpt_path", "nothere.ckpt"]) == 2
+    out = capsys.readouterr()
+    assert "error: --ckpt_path nothere.ckpt: no such checkpoint file" in out.err
+    assert "synthetic test" not in out.err + out.out  # no scene was generated
+    assert not list(tmp_path.iterdir())
+    # neither --config nor a checkpoint: the message says what to give
+    assert main(["test"]) == 2
+    assert "test needs --config FILE" in capsys.readouterr().err
+    # a checkpoint outside any run folder, without --config: no config to reuse, said so
+    with zipfile.ZipFile(tmp_path / "loose.ckpt", "w") as archive:
+        archive.writestr("data.pkl", b"")
+    assert main(["test", "--ckpt_path", "loose.ckpt"]) == 2
+    assert "no --config given, and no config.yaml beside loose.ckpt" in capsys.readouterr().err
+
+
+def test_option_abbreviations_are_rejected(capsys):
+    config = str(ROOT_CONFIGS / "synthetic" / "gru.yaml")
+    with pytest.raises(SystemExit) as info:
+        main(["fit", "--config", config, "--trainer.max_epoch", "1"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[0].startswith("error:") and "--trainer.max_epoch" in err
+    assert len(err.splitlines()) <= 4  # the message first and one short usage line, not ~45 lines of options
+
+
+def test_top_level_help_lists_every_tool_without_importing_lightning():
+    import subprocess
+    import sys
+
+    code = ("import sys; from causaltraj.cli import main, TOOLS, TOOL_HELP; main(['--help']); "
+            "assert set(TOOLS) == set(TOOL_HELP); "
+            "assert 'lightning' not in sys.modules and 'torch' not in sys.modules, sorted(sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert all(name in proc.stdout for name in TOOLS) and "fit" in proc.stdout

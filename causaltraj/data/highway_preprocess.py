@@ -14,18 +14,6 @@ import os
 import time
 from collections.abc import Sequence
 
-import numpy as np
-
-from causaltraj.data.highway import HighwayFormatError
-from causaltraj.data.highway_cache import (
-    cache_dir,
-    cache_key,
-    cache_size_bytes,
-    read_cache,
-    write_cache,
-)
-from causaltraj.data.highway_dataset import build_samples_from_inputs
-from causaltraj.data.highway_samples import SPLITS, HighwaySampleConfig
 from causaltraj.data.highway_sources import DATASETS, discover_inputs
 
 
@@ -50,6 +38,20 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     args = parser().parse_args(list(argv))
+    # the readers, numpy and torch only now, so that --help starts fast
+    import numpy as np
+
+    from causaltraj.data.highway import HighwayFormatError
+    from causaltraj.data.highway_cache import (
+        cache_dir,
+        cache_key,
+        cache_size_bytes,
+        read_cache,
+        write_cache,
+    )
+    from causaltraj.data.highway_dataset import build_samples_from_inputs
+    from causaltraj.data.highway_samples import SPLITS, HighwaySampleConfig
+
     cfg = HighwaySampleConfig(history_steps=args.history_steps, future_steps=args.future_steps,
                               min_future_steps=args.min_future_steps, accelerate_ratio=args.accelerate_ratio)
     try:

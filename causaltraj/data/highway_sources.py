@@ -18,16 +18,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from causaltraj.data.cslstm_mat import read_cslstm_mat
-from causaltraj.data.highd import read_highd
-from causaltraj.data.highway_samples import (
-    HighwaySampleConfig,
-    HighwaySamples,
-    build_samples,
-    concat_samples,
-)
-from causaltraj.data.ngsim import read_ngsim
+from causaltraj.data.check import data_not_found
+
+if TYPE_CHECKING:  # the readers are imported where used: the preprocessing command's --help is fast
+    from causaltraj.data.highway_samples import HighwaySampleConfig, HighwaySamples
 
 DATASETS: tuple[str, ...] = ("ngsim", "highd", "mocad")
 PATTERNS: dict[str, tuple[str, ...]] = {
@@ -50,15 +46,20 @@ def discover_inputs(dataset: str, inputs: Sequence[str | Path]) -> list[Path]:
             hits = sorted({h for pat in PATTERNS[dataset] for h in p.glob(pat)})
             found.extend(h for h in hits if not h.name.endswith(("_tracksMeta.csv", "_recordingMeta.csv")))
         else:
-            raise FileNotFoundError(f"{dataset} input not found: {p}")
+            raise data_not_found(dataset, f"input {p} does not exist")
     if not found:
-        raise FileNotFoundError(f"no {dataset} input files ({', '.join(PATTERNS[dataset])}) in {list(map(str, inputs))}")
+        raise data_not_found(dataset, f"no input file ({', '.join(PATTERNS[dataset])}) in {list(map(str, inputs))}")
     return found
 
 
 def samples_from_file(dataset: str, path: str | Path, cfg: HighwaySampleConfig,
                       geometry: str | Path | None = None, mat_layout: str = "cslstm") -> HighwaySamples:
     """Read one input file and build its samples (one or more recordings)."""
+    from causaltraj.data.cslstm_mat import read_cslstm_mat
+    from causaltraj.data.highd import read_highd
+    from causaltraj.data.highway_samples import build_samples, concat_samples
+    from causaltraj.data.ngsim import read_ngsim
+
     path = Path(path)
     if path.suffix == ".mat":
         return read_cslstm_mat(path, cfg, layout=mat_layout)  # the same layout for every dataset

@@ -29,13 +29,14 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from causaltraj.data.batch import AgentType
+from causaltraj.data.check import DataNotFoundError, data_not_found
 from causaltraj.data.nuscenes_map import LaneIndex
+from causaltraj.data.nuscenes_options import SPLITS, ExtractionOptions
 
 #: nuScenes locations; a sample's ``domain`` is its location's index here
 REGIONS: tuple[str, ...] = ("singapore-onenorth", "singapore-queenstown", "singapore-hollandvillage",
@@ -43,7 +44,6 @@ REGIONS: tuple[str, ...] = ("singapore-onenorth", "singapore-queenstown", "singa
 #: the 13 tables ``NuScenes`` loads
 TABLES: tuple[str, ...] = ("category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
                            "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map")
-SPLITS: tuple[str, ...] = ("train", "train_val", "val", "mini_train", "mini_val")
 DT = 0.5  # s between nuScenes samples (2 Hz)
 BEV_LAYERS: tuple[str, ...] = ("map_r", "map_g", "map_b", "agents_r", "agents_g", "agents_b")
 
@@ -52,65 +52,25 @@ class NuScenesDataError(ValueError):
     """The database or a requested token breaks an expectation; the message names file or token."""
 
 
-@dataclass(frozen=True)
-class ExtractionOptions:
-    """Everything that changes the content of a cache (hashed into its file name).
-
-    ``map_extent`` = (x_min, x_max, y_min, y_max) m in the target frame (x ahead, y left): PGP's
-    [-50, 50, -20, 80] (lateral, longitudinal in its heading-up frame) is (-20, 80, -50, 50) here.
-    ``bev`` = None (no raster) or (resolution m/px, ahead, behind, left, right m).
-    """
-
-    history_seconds: float = 2.0
-    future_seconds: float = 6.0
-    neighbour_radius: float = 50.0
-    map_extent: tuple[float, float, float, float] = (-20.0, 80.0, -50.0, 50.0)
-    map_resolution: float = 1.0
-    polyline_points: int = 20
-    bev: tuple[float, float, float, float, float] | None = None
-
-    def __post_init__(self) -> None:
-        # normalise types so that `2` (YAML) and `2.0` (command line) give the same cache key
-        put = lambda name, value: object.__setattr__(self, name, value)  # the dataclass is frozen
-        for name in ("history_seconds", "future_seconds", "neighbour_radius", "map_resolution"):
-            put(name, float(getattr(self, name)))
-            if getattr(self, name) <= 0:
-                raise ValueError(f"ExtractionOptions: {name} must be positive, got {getattr(self, name)}")
-        put("polyline_points", int(self.polyline_points))
-        if self.polyline_points < 2:
-            raise ValueError(f"ExtractionOptions: polyline_points must be >= 2, got {self.polyline_points}")
-        extent = tuple(float(v) for v in self.map_extent)
-        if len(extent) != 4 or not (extent[0] < extent[1] and extent[2] < extent[3]):
-            raise ValueError(f"ExtractionOptions: map_extent must be (x_min, x_max, y_min, y_max) with min < max, "
-                             f"got {self.map_extent}")
-        put("map_extent", extent)
-        if self.bev is not None:
-            bev = tuple(float(v) for v in self.bev)
-            if len(bev) != 5 or min(bev) <= 0:
-                raise ValueError(f"ExtractionOptions: bev must be (resolution, ahead, behind, left, right), all "
-                                 f"positive, got {self.bev}")
-            put("bev", bev)
-
-    def key(self) -> str:
-        import hashlib
-        return hashlib.sha1(json.dumps(self.__dict__, sort_keys=True, default=list).encode()).hexdigest()[:10]
+class NuScenesLayoutError(NuScenesDataError, DataNotFoundError):
+    """The dataroot lacks a file of the nuScenes layout (short error: what, the layout, the page)."""
 
 
 def check_layout(dataroot: str, version: str) -> None:
     """Raise :class:`NuScenesDataError` naming the first missing file of the nuScenes layout."""
     table_root = os.path.join(dataroot, version)
     if not os.path.isdir(table_root):
-        raise NuScenesDataError(f"nuScenes: no table folder {table_root} (dataroot {dataroot!r}, version "
-                                f"{version!r}); point --data.dataroot at the folder that holds {version}/")
+        raise data_not_found("nuscenes", f"no table folder {table_root} (dataroot {dataroot!r}, version {version!r}); "
+                             f"point --data.dataroot at the folder that holds {version}/", NuScenesLayoutError)
     for name in TABLES:
         path = os.path.join(table_root, f"{name}.json")
         if not os.path.isfile(path):
-            raise NuScenesDataError(f"nuScenes: table {name!r} is missing: {path} does not exist (every one of "
-                                    f"{', '.join(TABLES)} is needed)")
+            raise data_not_found("nuscenes", f"table {name!r} is missing: {path} does not exist (every one of "
+                                 f"{', '.join(TABLES)} is needed)", NuScenesLayoutError)
     path = os.path.join(dataroot, "maps", "prediction", "prediction_scenes.json")
     if not os.path.isfile(path):
-        raise NuScenesDataError(f"nuScenes: {path} does not exist (the prediction challenge split comes with "
-                                "the map expansion download)")
+        raise data_not_found("nuscenes", f"{path} does not exist (the prediction challenge split comes with the map "
+                             "expansion download)", NuScenesLayoutError)
 
 
 def split_tokens(dataroot: str, split: str) -> list[str]:

@@ -14,14 +14,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from causaltraj.data.nuscenes_cache import build_cache, cache_path
-from causaltraj.data.nuscenes_extract import (
-    SPLITS,
-    ExtractionOptions,
-    NuScenesExtractor,
-    check_layout,
-    split_tokens,
-)
+from causaltraj.data.nuscenes_options import SPLITS, ExtractionOptions
 
 
 def parser() -> argparse.ArgumentParser:
@@ -54,6 +47,10 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     args = parser().parse_args(list(argv))
+    # the devkit and torch only now, so that --help starts fast
+    from causaltraj.data.nuscenes_cache import build_cache, cache_path
+    from causaltraj.data.nuscenes_extract import NuScenesExtractor, check_layout, split_tokens
+
     options = ExtractionOptions(
         history_seconds=args.history_seconds, future_seconds=args.future_seconds,
         neighbour_radius=args.neighbour_radius, map_extent=tuple(args.map_extent),

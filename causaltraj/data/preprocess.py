@@ -22,9 +22,16 @@ PREPROCESSORS: dict[str, str] = {
 
 
 def main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj preprocess", add_help=False)
+    parser = argparse.ArgumentParser(prog="causaltraj preprocess", add_help=False, allow_abbrev=False,
+                                     usage="causaltraj preprocess --dataset NAME [options]   (options: "
+                                           "causaltraj preprocess --dataset NAME --help)")
     parser.add_argument("--dataset", choices=sorted(PREPROCESSORS), required=True,
                         help="which dataset's raw files to turn into a cache")
-    args, _ = parser.parse_known_args(list(argv))
+    argv = list(argv)
+    if not any(a == "--dataset" or a.startswith("--dataset=") for a in argv) and ("-h" in argv or "--help" in argv):
+        parser.print_help()
+        print("\n" + __doc__.split("\n\n")[0])
+        return 0
+    args, _ = parser.parse_known_args(argv)
     module, func = PREPROCESSORS[args.dataset].split(":")
     return int(getattr(importlib.import_module(module), func)(list(argv)) or 0)

@@ -18,12 +18,15 @@ import platform
 import statistics
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import torch
-from torch import nn
+if TYPE_CHECKING:  # torch is imported where it is used, so that `causaltraj bench --help` starts fast
+    from torch import nn
 
 
 def _checkpoint_mb(model: nn.Module) -> float:
+    import torch
+
     buffer = io.BytesIO()
     torch.save(model.state_dict(), buffer)
     return buffer.tell() / 2**20
@@ -43,6 +46,8 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 1) -> float:
 
 
 def measure(model: nn.Module, single, batch, repeats: int) -> dict[str, float]:
+    import torch
+
     model.eval()
     with torch.no_grad():
         latency = median_ms(lambda: model(single), repeats)
@@ -64,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("overrides", nargs="*", help="extra CLI overrides after --, e.g. -- --data.num_val 128")
     args = parser.parse_args(argv)
+    import torch
+
     if args.threads:
         torch.set_num_threads(args.threads)
     from causaltraj.baselines import GRUPredictor

@@ -24,11 +24,13 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import torch
+from typing import TYPE_CHECKING
 
 from causaltraj.eval.tables import atomic_write_text as _atomic_write
 from causaltraj.eval.tables import write_csv
+
+if TYPE_CHECKING:  # torch is imported where it is used, so that `causaltraj compare --help` starts fast
+    import torch
 
 
 @dataclass
@@ -59,6 +61,8 @@ def _build(config: str, seed: int, overrides: list[str], run_dir: Path | None = 
 
 def _latency_ms(model: torch.nn.Module, datamodule, repeats: int) -> float:
     """Median wall time of one forward pass on one scene (ms), over ``repeats`` test scenes."""
+    import torch
+
     from causaltraj.data.batch import collate_samples
 
     dataset = datamodule.datasets["test"]
@@ -106,6 +110,8 @@ def evaluate_test(cli, ckpt: str | None, seed: int | None = None) -> dict[str, f
     (prefix removed, the loss left out). With ``seed``, torch's global generator is seeded first, so
     models that sample at inference (the diffusion backdoor's strata) give the same draws in every
     run and the result is a function of checkpoint, data and seed."""
+    import torch
+
     if seed is not None:
         torch.manual_seed(seed)
     out = cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt, verbose=False)[0]

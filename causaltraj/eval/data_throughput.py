@@ -19,16 +19,6 @@ import argparse
 import platform
 import time
 
-import torch
-
-from causaltraj.baselines import GRUPredictor
-from causaltraj.data.batch import AGENT_FEATURES, SampleCollator
-from causaltraj.data.random_source import SampleKeyedRandom
-from causaltraj.data.synthetic import SyntheticConfig, generate_scenes
-from causaltraj.data.synthetic_datamodule import SyntheticTrajectoryDataset
-from causaltraj.data.transforms import CurvatureNoise, DropFrames
-from causaltraj.tasks.losses import TrajectoryLoss
-
 
 def _rate(n: int, fn) -> float:
     start = time.perf_counter()
@@ -44,6 +34,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bev", action="store_true", help="also rasterise BEV images")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
+    # imported after the arguments are parsed, so that --help starts without torch
+    import torch
+
+    from causaltraj.baselines import GRUPredictor
+    from causaltraj.data.batch import AGENT_FEATURES, SampleCollator
+    from causaltraj.data.random_source import SampleKeyedRandom
+    from causaltraj.data.synthetic import SyntheticConfig, generate_scenes
+    from causaltraj.data.synthetic_datamodule import SyntheticTrajectoryDataset
+    from causaltraj.data.transforms import CurvatureNoise, DropFrames
+    from causaltraj.tasks.losses import TrajectoryLoss
+
     torch.manual_seed(args.seed)
     cfg = SyntheticConfig(with_bev=args.bev)
     generate_scenes(64, "source", seed=args.seed, config=cfg)  # warm-up (imports, allocator)

@@ -27,7 +27,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-import torch
 
 STATISTICS: tuple[str, ...] = ("speed", "acceleration", "curvature")
 COLUMNS: tuple[str, ...] = ("statistic", "domain_a", "domain_b", "n_a", "n_b", "mean_a", "mean_b", "ks_statistic",
@@ -122,6 +121,8 @@ def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = 
     """Statistics per domain of every target in ``loader`` (SceneBatches): history positions followed
     by the future where it is given. Domains are named by ``domain_names[id]`` or ``domain <id>``;
     with ``pool`` every target goes into one group, ``all``."""
+    import torch
+
     xs, ms, ds = [], [], []
     for batch in loader:
         xy, mask = batch.target_history[..., :2], batch.target_history_mask
@@ -154,9 +155,9 @@ def main(argv: Sequence[str]) -> int:
     p.add_argument("--min-speed", type=float, default=0.5, help="m/s below which curvature is not computed")
     args, rest = p.parse_known_args(list(argv))
     rest = [a for a in rest if a != "--"]
-    from causaltraj.cli import CausalTrajCLI
     from causaltraj.data.datamodule import TrajectoryDataModule
     from causaltraj.tasks.trajectory import TrajectoryTask
+    from causaltraj.trainer_cli import CausalTrajCLI
 
     cli_args = [x for c in args.config for x in ("--config", c)] + rest
     cli = CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True, subclass_mode_data=True,

@@ -17,8 +17,6 @@ import argparse
 import platform
 from pathlib import Path
 
-import torch
-
 from causaltraj.eval.bench import measure
 from causaltraj.eval.compare import _build, failure_message, parse_run
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
@@ -58,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="runs/eval/efficiency")
     parser.add_argument("overrides", nargs="*", help="extra CLI overrides for every config, after --")
     args = parser.parse_args(argv)
+    import torch
+
     if args.ckpts is not None and len(args.ckpts) != len(args.configs):
         parser.error("--ckpts needs one checkpoint per config")
     if args.threads:

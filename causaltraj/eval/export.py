@@ -30,21 +30,25 @@ import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import torch
-from torch import Tensor, nn
-
-from causaltraj.data.batch import SceneBatch, collate_samples
 from causaltraj.eval.bench import median_ms
-from causaltraj.eval.export_adapter import DYNAMIC_AXES, FlatPredictor, input_names, noise_shape
-from causaltraj.io import atomic_write, checked_read
+from causaltraj.io_files import atomic_write, checked_read
+
+if TYPE_CHECKING:  # torch and the adapter are imported where used: `causaltraj export --help` starts fast
+    import numpy as np
+    from torch import Tensor, nn
+
+    from causaltraj.data.batch import SceneBatch
+    from causaltraj.eval.export_adapter import FlatPredictor
 
 FORMATS = ("onnx", "torchscript")
 
 
 def load_task_weights(task: nn.Module, ckpt: str | Path) -> None:
     """Load a Lightning checkpoint's ``state_dict`` into ``task`` (metric states may be absent)."""
+    import torch
+
     state = checked_read(ckpt, lambda p: torch.load(p, map_location="cpu", weights_only=False),
                          "a Lightning checkpoint")
     if not isinstance(state, dict) or "state_dict" not in state:
@@ -56,12 +60,20 @@ def load_task_weights(task: nn.Module, ckpt: str | Path) -> None:
 
 
 def _noise(flat: FlatPredictor, batch: SceneBatch, seed: int) -> Tensor | None:
+    import torch
+
+    from causaltraj.eval.export_adapter import noise_shape
+
     if not flat.takes_noise:
         return None
     return torch.randn(noise_shape(flat.model, batch), generator=torch.Generator().manual_seed(seed))
 
 
 def _dynamic_shapes(names: list[str]) -> tuple:
+    import torch
+
+    from causaltraj.eval.export_adapter import DYNAMIC_AXES
+
     dims: dict[str, object] = {}
     per_input = tuple({axis: dims.setdefault(dim, torch.export.Dim.AUTO) for axis, dim in DYNAMIC_AXES.get(n, {}).items()}
                       for n in names)
@@ -70,6 +82,8 @@ def _dynamic_shapes(names: list[str]) -> tuple:
 
 def export_onnx(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Path, dynamic: bool) -> None:
     """torch.export (non-strict) → ONNX (opset 18), written atomically."""
+    import torch
+
     tmp = out.with_name(f".{out.name}.export")
     try:
         with warnings.catch_warnings():
@@ -88,6 +102,8 @@ def export_onnx(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Path, dyna
 def export_torchscript(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Path) -> None:
     """``torch.jit.trace`` of the adapter (shapes generalise where the code has no Python branches
     on sizes; checked on a second batch size below), written atomically."""
+    import torch
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -100,6 +116,8 @@ def export_torchscript(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Pat
 
 def runner(fmt: str, path: Path, threads: int) -> Callable[[tuple[Tensor, ...]], list[np.ndarray]]:
     """A function running the exported file on flat inputs, returning numpy outputs."""
+    import torch
+
     if fmt == "onnx":
         import onnxruntime as ort
 
@@ -124,6 +142,8 @@ def runner(fmt: str, path: Path, threads: int) -> Callable[[tuple[Tensor, ...]],
 
 def max_errors(reference: tuple[Tensor, ...], outputs: list[np.ndarray], names: list[str]) -> dict[str, float]:
     """Max absolute difference per output (shapes must agree)."""
+    import torch
+
     errors = {}
     for name, ref, out in zip(names, reference, outputs, strict=True):
         if tuple(ref.shape) != tuple(out.shape):
@@ -133,6 +153,8 @@ def max_errors(reference: tuple[Tensor, ...], outputs: list[np.ndarray], names: 
 
 
 def within(reference: tuple[Tensor, ...], outputs: list[np.ndarray], atol: float, rtol: float) -> bool:
+    import torch
+
     return all(bool(torch.allclose(torch.from_numpy(o), r, atol=atol, rtol=rtol)) for r, o in zip(reference, outputs))
 
 
@@ -152,10 +174,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=None, help="torch and onnxruntime threads")
     parser.add_argument("overrides", nargs="*", help="config overrides after --, e.g. -- --data.num_val 128")
     args = parser.parse_args(argv)
+    import torch
+
+    from causaltraj.data.batch import collate_samples
+    from causaltraj.eval.compare import _build
+    from causaltraj.eval.export_adapter import FlatPredictor, input_names
+
     if args.threads:
         torch.set_num_threads(args.threads)
     threads = torch.get_num_threads()
-    from causaltraj.eval.compare import _build
 
     cli = _build(args.config, 0, list(args.overrides))
     task, dm = cli.model, cli.datamodule

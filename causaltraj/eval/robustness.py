@@ -28,10 +28,13 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from causaltraj.data.transforms import BatchTransform, CurvatureNoise, DropFrames
 from causaltraj.eval.compare import _build, evaluate_test, failure_message, fit_or_load, parse_run
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
+
+if TYPE_CHECKING:  # the transforms (torch) are imported where used: `--help` starts fast
+    from causaltraj.data.transforms import BatchTransform
 
 DEFAULT_CONDITIONS = ("clean", "noise:8", "noise:16", "drop:0.2", "drop:0.4")
 
@@ -48,6 +51,8 @@ class Condition:
 def parse_condition(spec: str, delta: int = 1, dt: float | None = None) -> Condition:
     """``clean`` | ``noise:ALPHA`` | ``noise:ALPHA:positions`` | ``drop:FRACTION`` → :class:`Condition`
     (``:positions``: noisy positions, clean velocity/acceleration columns)."""
+    from causaltraj.data.transforms import CurvatureNoise, DropFrames
+
     kind, _, value = spec.partition(":")
     try:
         if kind == "clean" and not value:

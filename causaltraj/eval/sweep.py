@@ -11,7 +11,7 @@ Example (the ApolloScape table of docs/real_data.md)::
 
     causaltraj sweep --configs configs/apolloscape/gru.yaml configs/apolloscape/gru_causal.yaml \\
         --seeds 0 1 2 --max-time 00:00:06:00 --out runs/sweep/apolloscape \\
-        -- --data.root ../shared/data/apolloscape/prediction_train
+        -- --data.root data/apolloscape/prediction_train
 
 Relative paths in the overrides after ``--`` and the config paths are resolved against the current
 directory before the run changes into its own folder.
@@ -41,7 +41,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from causaltraj.io import atomic_write_bytes
+from causaltraj.io_files import atomic_write_bytes
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -12,7 +12,7 @@ import io
 from collections.abc import Sequence
 from pathlib import Path
 
-from causaltraj.io import atomic_write_bytes
+from causaltraj.io_files import atomic_write_bytes
 
 
 def atomic_write_text(path: Path, text: str) -> Path:
