@@ -6,7 +6,9 @@ features name them (``is_crosswalk``, ``is_stop_line``), neighbours' histories c
 with their last position marked, the target's history (black), the ground-truth future (green) and
 the K predicted modes in orange, each drawn with an opacity and width that grow with its
 probability (the probability is written at the end point of the three most probable modes when
-it is at least 5 %).
+it is at least 5 %; modes ending close together share one label, :func:`mode_labels`). The legend
+lists what the scene shows: lanes, crosswalks, stop lines, each kind of neighbour (vehicle,
+pedestrian, cyclist), history, ground truth and modes.
 
 ``causaltraj viz --config FILE --ckpt CKPT --out DIR [--num N | --indices I ...] [--split test]``
 writes one PNG per scene (``scene_000_<sample id>.png`` …) for the first N scenes of a split (or the
@@ -88,6 +90,7 @@ def plot_scene(ax: Axes, batch: SceneBatch, index: int, prediction: Prediction |
     span = max(hi - lo)  # square view, equal aspect
     centre = (lo + hi) / 2
     lo, hi = centre - span / 2, centre + span / 2
+    drawn = {"history"}  # what the legend lists
 
     if batch.map_polylines is not None:
         poly = _numpy(batch.map_polylines[i])
@@ -98,29 +101,35 @@ def plot_scene(ax: Axes, batch: SceneBatch, index: int, prediction: Prediction |
             if crosswalk[j]:
                 ax.plot(xy[:, 0], xy[:, 1], color="0.35", lw=7, solid_capstyle="butt", zorder=1)
                 ax.plot(xy[:, 0], xy[:, 1], color="white", lw=7, ls=(0, (0.6, 0.6)), zorder=1.1)
+                drawn.add("crosswalk")
             elif stop[j]:
                 ax.plot(xy[:, 0], xy[:, 1], color="tab:red", lw=2.5, zorder=1.2)
+                drawn.add("stop_line")
             else:
                 ax.plot(xy[:, 0], xy[:, 1], color="0.75", lw=1.0, zorder=0.5)
+                drawn.add("lane")
 
     for j in np.flatnonzero(nb_mask.any(-1)):
         xy = nb[j][nb_mask[j]]
-        colour = NEIGHBOUR_COLOURS.get(int(nb_type[j]), "tab:gray")
+        kind = int(nb_type[j]) if int(nb_type[j]) in NEIGHBOUR_COLOURS else int(AgentType.OTHER)
+        colour = NEIGHBOUR_COLOURS[kind]
+        drawn.add(f"agent{kind}")
         ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.8, zorder=2)
         ax.plot(xy[-1, 0], xy[-1, 1], "o", color=colour, ms=4, zorder=2.1)
 
     if modes is not None:
+        drawn.add("modes")
         order = np.argsort(probs)  # most probable drawn last (on top)
         top = float(probs.max()) if probs.size else 1.0
-        labelled = set(order[-3:].tolist())  # at most three labels, or they pile up on the same end point
         for k in order:
             w = float(probs[k]) / top
             ax.plot(modes[k, :, 0], modes[k, :, 1], color="tab:orange", alpha=0.2 + 0.8 * w, lw=0.8 + 2.2 * w,
                     zorder=3)
-            if probs[k] >= 0.05 and k in labelled:
-                ax.annotate(f"{probs[k]:.2f}", modes[k, -1], fontsize=7, color="tab:orange", zorder=3.1,
-                            xytext=(2, 2), textcoords="offset points")
+        for xy, text in mode_labels(modes[:, -1], probs, span):
+            ax.annotate(text, xy, fontsize=7, color="tab:orange", zorder=3.1, xytext=(2, 2),
+                        textcoords="offset points")
     if future is not None and len(future):
+        drawn.add("future")
         ax.plot(future[:, 0], future[:, 1], color="tab:green", lw=2.0, zorder=4, label="ground truth")
     h = hist[hmask]
     ax.plot(h[:, 0], h[:, 1], color="black", lw=2.0, marker=".", ms=4, zorder=5, label="history")
@@ -131,12 +140,51 @@ def plot_scene(ax: Axes, batch: SceneBatch, index: int, prediction: Prediction |
     ax.set_xlabel("x (m, target frame)")
     ax.set_ylabel("y (m)")
     ax.set_title(title if title is not None else str(batch.sample_ids[i]), fontsize=9)
-    handles = [Line2D([], [], color="black", lw=2, label="history"),
-               Line2D([], [], color="tab:green", lw=2, label="ground truth"),
-               Line2D([], [], color="tab:orange", lw=2, label="predicted modes (opacity ∝ p)"),
-               Line2D([], [], color="tab:blue", lw=1.2, label="neighbours")]
-    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
+    ax.legend(handles=legend_handles(drawn), loc="upper left", fontsize=7, framealpha=0.8)
     return ax
+
+
+#: legend entries in drawing order: key → (label, line style)
+_LEGEND: dict[str, tuple[str, dict]] = {
+    "history": ("history", {"color": "black", "lw": 2}),
+    "future": ("ground truth", {"color": "tab:green", "lw": 2}),
+    "modes": ("predicted modes (opacity ∝ p)", {"color": "tab:orange", "lw": 2}),
+    "lane": ("lane centre line", {"color": "0.75", "lw": 1}),
+    "crosswalk": ("crosswalk", {"color": "0.35", "lw": 5, "ls": (0, (1, 0.6))}),
+    "stop_line": ("stop line", {"color": "tab:red", "lw": 2.5}),
+    **{f"agent{t}": (name, {"color": NEIGHBOUR_COLOURS[t], "lw": 1.2, "marker": "o", "ms": 4})
+       for t, name in ((int(AgentType.VEHICLE), "vehicle"), (int(AgentType.PEDESTRIAN), "pedestrian"),
+                       (int(AgentType.CYCLIST), "cyclist"), (int(AgentType.OTHER), "other agent"))},
+}
+
+
+def legend_handles(drawn: set[str]) -> list[Line2D]:
+    """One legend entry per kind of thing drawn (``drawn`` holds keys of :data:`_LEGEND`)."""
+    return [Line2D([], [], label=label, **style) for key, (label, style) in _LEGEND.items() if key in drawn]
+
+
+def mode_labels(ends: np.ndarray, probs: np.ndarray, span: float, min_prob: float = 0.05,
+                max_labels: int = 3, merge: float = 0.06) -> list[tuple[np.ndarray, str]]:
+    """Where to write mode probabilities so that no two labels sit on top of each other.
+
+    The ``max_labels`` most probable modes with p ≥ ``min_prob`` are labelled; end points closer than
+    ``merge`` × ``span`` (the view's width, m) to an already labelled one join its label instead of
+    getting their own ("0.41 / 0.12"). Two decimals throughout.
+
+    Args:
+        ends: ``K × 2`` end points (m). probs: ``K`` mode probabilities. span: view width (m).
+    Returns:
+        ``(position, text)`` per label, the most probable first.
+    """
+    chosen = [int(k) for k in np.argsort(-probs)[:max_labels] if probs[k] >= min_prob]
+    groups: list[list[int]] = []
+    for k in chosen:
+        near = next((g for g in groups if np.hypot(*(ends[k] - ends[g[0]])) < merge * span), None)
+        if near is None:
+            groups.append([k])
+        else:
+            near.append(k)
+    return [(ends[g[0]], " / ".join(f"{probs[k]:.2f}" for k in g)) for g in groups]
 
 
 def scene_figure(batch: SceneBatch, index: int, prediction: Prediction | None = None,

@@ -8,12 +8,13 @@ chosen ones), atomically.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
+
+from causaltraj.tool_args import ToolParser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ToolParser(
         prog="causaltraj viz", description="Plot scenes with the predicted modes of a config's model: one PNG per scene.")
     parser.add_argument("--config", required=True)
     parser.add_argument("--ckpt", default=None, help="trained weights (default: the config's fresh model)")

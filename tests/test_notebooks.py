@@ -37,3 +37,20 @@ def test_notebook_runs(name, tmp_path, monkeypatch):
         for table in ("robustness/robustness.md", "generalisation/generalisation.png", "ablation/ablation.csv",
                       "efficiency/efficiency.md"):
             assert (tmp_path / table).is_file(), table
+
+
+def test_the_readme_commands_come_with_the_notebooks_extra():
+    """notebooks/README.md advises `jupyter execute`: nbclient (in the extra) installs it; nbconvert,
+    which the extra does not install, is not advised."""
+    import re
+    import shutil
+    import sys
+    import tomllib
+
+    readme = (NOTEBOOKS / "README.md").read_text()
+    extra = tomllib.loads((NOTEBOOKS.parent / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    names = {re.split(r"[<>=!\[ ]", r)[0] for r in extra["notebooks"]}
+    assert "nbclient" in names and "nbconvert" not in readme
+    assert "jupyter execute" in readme
+    bin_dir = Path(sys.executable).parent
+    assert (bin_dir / "jupyter-execute").exists() or shutil.which("jupyter-execute")

@@ -153,8 +153,15 @@ def read_sequence_file(path: str | Path) -> ApolloScapeSequence:
 
 
 def read_prediction_sequences(path: str | Path, history_steps: int = 6) -> list[ApolloScapeSequence]:
-    """Split a prediction (test) file into its independent sequences: every ``history_steps``
-    consecutive distinct frames, in file order. A trailing group with fewer frames is an error."""
+    """Split a prediction (test) file into its independent sequences.
+
+    The file's distinct frame ids are sorted and cut into runs of ``history_steps``: run ``g`` is
+    the ``g``-th group of ``history_steps`` smallest remaining ids, whatever the order of the lines
+    (the official file happens to be in frame order). Every row goes to the run of its frame id
+    (rows keep their file order within a run), and sequence ``g`` is named ``<file>#g``. Errors
+    (:class:`ApolloScapeFormatError`, naming the line): a number of distinct frames that is not a
+    multiple of ``history_steps`` (a truncated last sequence), or a run whose ids are not
+    ``history_steps`` consecutive integers."""
     rows, lines = read_apolloscape_file(path)
     frames, first = np.unique(rows[:, 0].astype(np.int64), return_index=True)
     if len(frames) % history_steps:

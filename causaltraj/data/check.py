@@ -8,12 +8,12 @@ so ``causaltraj data check`` answers in a fraction of a second.
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from causaltraj.errors import UserError
+from causaltraj.tool_args import ToolParser
 
 ETHUCY_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 NUSCENES_LOCATIONS = ("boston-seaport", "singapore-hollandvillage", "singapore-onenorth", "singapore-queenstown")
@@ -220,8 +220,8 @@ def data_not_found(dataset: str, problem: str, cls: type[Exception] = DataNotFou
 
 
 def main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(
-        prog="causaltraj data", allow_abbrev=False,
+    parser = ToolParser(
+        prog="causaltraj data",
         description="Check a dataset folder against the layout its reader expects (docs/data/<dataset>.md).")
     sub = parser.add_subparsers(dest="command", required=True)
     chk = sub.add_parser("check", help="say what FOLDER lacks", allow_abbrev=False)

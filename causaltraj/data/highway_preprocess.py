@@ -15,10 +15,11 @@ import time
 from collections.abc import Sequence
 
 from causaltraj.data.highway_sources import DATASETS, discover_inputs
+from causaltraj.tool_args import ToolParser
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="causaltraj preprocess", description=__doc__.split("\n\n")[1])
+    p = ToolParser(prog="causaltraj preprocess", description=__doc__.split("\n\n")[1])
     p.add_argument("--dataset", choices=DATASETS, required=True)
     p.add_argument("--input", nargs="+", required=True, help="input files or folders")
     p.add_argument("--output", required=True, help="folder that receives <dataset>-<key>/")

@@ -15,10 +15,11 @@ import argparse
 from collections.abc import Sequence
 
 from causaltraj.data.nuscenes_options import SPLITS, ExtractionOptions
+from causaltraj.tool_args import ToolParser
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="causaltraj preprocess --dataset nuscenes",
+    p = ToolParser(prog="causaltraj preprocess --dataset nuscenes",
                                 description="Extract nuScenes prediction-challenge samples into caches.")
     p.add_argument("--dataset", choices=["nuscenes"], required=True)
     p.add_argument("--dataroot", required=True, help="folder holding <version>/ and maps/")

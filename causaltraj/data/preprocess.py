@@ -7,9 +7,10 @@ it from ``--dataset`` and hands it the full argument list, so adding a dataset i
 
 from __future__ import annotations
 
-import argparse
 import importlib
 from collections.abc import Sequence
+
+from causaltraj.tool_args import ToolParser
 
 #: dataset name → "module:function(argv) -> exit code"; the function receives every argument,
 #: ``--dataset`` included, so its own parser can read it too.
@@ -22,9 +23,9 @@ PREPROCESSORS: dict[str, str] = {
 
 
 def main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj preprocess", add_help=False, allow_abbrev=False,
-                                     usage="causaltraj preprocess --dataset NAME [options]   (options: "
-                                           "causaltraj preprocess --dataset NAME --help)")
+    parser = ToolParser(prog="causaltraj preprocess", add_help=False,
+                        usage="causaltraj preprocess --dataset NAME [options]   (options: causaltraj preprocess "
+                              "--dataset NAME --help)")
     parser.add_argument("--dataset", choices=sorted(PREPROCESSORS), required=True,
                         help="which dataset's raw files to turn into a cache")
     argv = list(argv)

@@ -16,11 +16,11 @@ against E) and ``ablation.csv`` (one row per variant × split, every metric). Ex
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from causaltraj.eval.compare import RunResult, run_config
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
+from causaltraj.tool_args import ToolParser
 
 VARIANTS: dict[str, str] = {
     "A": "no BEV encoder",
@@ -73,7 +73,7 @@ def write_tables(results: list[RunResult], out_dir: Path, metrics: list[str],
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj eval ablation", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj eval ablation", description=__doc__.split("\n")[0])
     parser.add_argument("--config", required=True, help="config of the native model")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), help="default: A B C D E")
     parser.add_argument("--variant-arg", default="--model.init_args.model.init_args.variant")

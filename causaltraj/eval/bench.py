@@ -11,7 +11,6 @@ figures depend on it (``--threads`` fixes torch's thread count).
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import platform
@@ -19,6 +18,8 @@ import statistics
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
+
+from causaltraj.tool_args import ToolParser
 
 if TYPE_CHECKING:  # torch is imported where it is used, so that `causaltraj bench --help` starts fast
     from torch import nn
@@ -62,7 +63,7 @@ def measure(model: nn.Module, single, batch, repeats: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj bench", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj bench", description=__doc__.split("\n")[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--repeats", type=int, default=30)

@@ -18,7 +18,6 @@ name, e.g. ``causaltraj_D::configs/synthetic/causaltraj.yaml::--model.init_args.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 import traceback
@@ -28,6 +27,7 @@ from typing import TYPE_CHECKING
 
 from causaltraj.eval.tables import atomic_write_text as _atomic_write
 from causaltraj.eval.tables import write_csv
+from causaltraj.tool_args import ToolParser
 
 if TYPE_CHECKING:  # torch is imported where it is used, so that `causaltraj compare --help` starts fast
     import torch
@@ -206,7 +206,7 @@ def write_tables(results: list[RunResult], out_dir: Path, primary: str,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj compare", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj compare", description=__doc__.split("\n")[0])
     parser.add_argument("--configs", nargs="+", required=True, help="YAML configs to compare")
     parser.add_argument("--splits", nargs="+", default=["iid"], help="values of the datamodule's split argument")
     parser.add_argument("--split-arg", default="test_split", help="datamodule attribute that selects the test split")

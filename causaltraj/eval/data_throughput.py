@@ -15,9 +15,10 @@ consumes it.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
+
+from causaltraj.tool_args import ToolParser
 
 
 def _rate(n: int, fn) -> float:
@@ -27,7 +28,7 @@ def _rate(n: int, fn) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj bench-data", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj bench-data", description=__doc__.split("\n")[0])
     parser.add_argument("--num-scenes", type=int, default=4096)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--train-steps", type=int, default=30)

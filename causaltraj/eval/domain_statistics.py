@@ -17,7 +17,6 @@ exactly as training does. Output: ``domain_stats.md`` (markdown table) and ``dom
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import itertools
@@ -27,6 +26,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+
+from causaltraj.tool_args import ToolParser
 
 STATISTICS: tuple[str, ...] = ("speed", "acceleration", "curvature")
 COLUMNS: tuple[str, ...] = ("statistic", "domain_a", "domain_b", "n_a", "n_b", "mean_a", "mean_b", "ks_statistic",
@@ -144,7 +145,7 @@ def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = 
 
 
 def main(argv: Sequence[str]) -> int:
-    p = argparse.ArgumentParser(prog="causaltraj domain-stats", description=__doc__.split("\n\n")[0])
+    p = ToolParser(prog="causaltraj domain-stats", description=__doc__.split("\n\n")[0])
     p.add_argument("--config", required=True, action="append", help="LightningCLI config(s) of the datamodule")
     p.add_argument("--split", nargs="+", default=["train"], choices=["train", "val", "test"],
                    help="split(s) whose targets are pooled")

@@ -13,13 +13,13 @@ Writes ``efficiency.md`` and ``efficiency.csv``. Example::
 
 from __future__ import annotations
 
-import argparse
 import platform
 from pathlib import Path
 
 from causaltraj.eval.bench import measure
 from causaltraj.eval.compare import _build, failure_message, parse_run
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
+from causaltraj.tool_args import ToolParser
 
 FIGURES = ("params", "params_total", "checkpoint_mb", "latency_ms", "throughput")
 
@@ -47,7 +47,7 @@ def measure_config(spec: str, batch_size: int, repeats: int, overrides: list[str
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj eval efficiency", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj eval efficiency", description=__doc__.split("\n")[0])
     parser.add_argument("--configs", nargs="+", required=True, help="configs or NAME::CONFIG::OVERRIDES specs")
     parser.add_argument("--ckpts", nargs="*", default=None, help="optional trained weights, one per config")
     parser.add_argument("--batch-size", type=int, default=64)

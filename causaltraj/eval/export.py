@@ -23,7 +23,6 @@ Without ``--ckpt`` the freshly initialised weights are exported (to test a pipel
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
@@ -34,6 +33,7 @@ from typing import TYPE_CHECKING
 
 from causaltraj.eval.bench import median_ms
 from causaltraj.io_files import atomic_write, checked_read
+from causaltraj.tool_args import ToolParser
 
 if TYPE_CHECKING:  # torch and the adapter are imported where used: `causaltraj export --help` starts fast
     import numpy as np
@@ -159,7 +159,7 @@ def within(reference: tuple[Tensor, ...], outputs: list[np.ndarray], atol: float
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj export", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj export", description=__doc__.split("\n")[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--ckpt", default=None, help="Lightning checkpoint (default: initial weights)")
     parser.add_argument("--format", choices=FORMATS, default="onnx")

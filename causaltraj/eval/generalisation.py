@@ -28,7 +28,6 @@ metric), ``domain_ks.csv`` and ``generalisation.png`` (one heatmap per model). E
 
 from __future__ import annotations
 
-import argparse
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,7 @@ from causaltraj.eval.tables import (
     markdown_table,
     write_csv,
 )
+from causaltraj.tool_args import ToolParser
 
 
 class SyntheticDomains:
@@ -242,7 +242,7 @@ def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: l
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj eval generalisation", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj eval generalisation", description=__doc__.split("\n")[0])
     parser.add_argument("--configs", nargs="+", required=True, help="configs or NAME::CONFIG::OVERRIDES specs")
     parser.add_argument("--domains", nargs="+", default=None, help="default: source shifted (synthetic)")
     parser.add_argument("--train-attr", default=None, help="datamodule attribute selecting the training domain")

@@ -24,13 +24,14 @@ sees only Python allocations, not torch's C++ CPU allocator.
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import json
 import multiprocessing as mp
 import queue as queue_module
 import re
 from pathlib import Path
+
+from causaltraj.tool_args import ToolParser
 
 PHASES = ("train", "inference")
 
@@ -133,7 +134,7 @@ def run_isolated(config: str, phase: str, batch_size: int | None, split: str, th
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj memory", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj memory", description=__doc__.split("\n")[0])
     parser.add_argument("--config", action="append", required=True, help="repeat for several configs")
     parser.add_argument("--batch-size", type=int, default=None, help="default: each config's data.batch_size")
     parser.add_argument("--split", default="val", choices=("train", "val", "test"))

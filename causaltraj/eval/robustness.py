@@ -25,13 +25,13 @@ every test metric). Example::
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from causaltraj.eval.compare import _build, evaluate_test, failure_message, fit_or_load, parse_run
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
+from causaltraj.tool_args import ToolParser
 
 if TYPE_CHECKING:  # the transforms (torch) are imported where used: `--help` starts fast
     from causaltraj.data.transforms import BatchTransform
@@ -164,7 +164,7 @@ def write_tables(results: list[RobustnessResult], out_dir: Path, metrics: list[s
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj eval robustness", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj eval robustness", description=__doc__.split("\n")[0])
     parser.add_argument("--configs", nargs="+", required=True,
                         help="configs (or NAME::CONFIG::OVERRIDES run specs, as `causaltraj compare`)")
     parser.add_argument("--ckpts", nargs="*", default=None, help="one checkpoint per config (else train)")

@@ -15,12 +15,13 @@ does not count; the machine's load adds to every figure alike, hence the ratios.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Sequence
+
+from causaltraj.tool_args import ToolParser
 
 #: the fast commands: (label, arguments after ``causaltraj``)
 FAST: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -43,8 +44,7 @@ def wall_time(command: Sequence[str], repeats: int) -> float:
 
 
 def main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj bench-startup", allow_abbrev=False,
-                                     description=__doc__.split("\n\n")[0])
+    parser = ToolParser(prog="causaltraj bench-startup", description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per command (the median is reported)")
     parser.add_argument("--limit", type=float, default=1.0, help="seconds a tool's --help may take")
     parser.add_argument("--no-lightning", action="store_true", help="skip the fit --help / import lightning pair")

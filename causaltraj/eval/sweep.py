@@ -31,7 +31,6 @@ assumed; with 15 pairs, 12 of 15 gives p = 0.035).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -42,6 +41,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from causaltraj.io_files import atomic_write_bytes
+from causaltraj.tool_args import ToolParser
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -232,7 +232,7 @@ def main(argv: Sequence[str]) -> int:
     if "--" in argv:
         i = argv.index("--")
         argv, common = argv[:i], argv[i + 1:]
-    parser = argparse.ArgumentParser(prog="causaltraj sweep", description=__doc__.split("\n\n")[0])
+    parser = ToolParser(prog="causaltraj sweep", description=__doc__.split("\n\n")[0])
     parser.add_argument("--configs", nargs="+", required=True)
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--axis", default=None, metavar="KEY=V1,V2,...",

@@ -213,3 +213,16 @@ def test_max_neighbours_keeps_the_nearest_at_their_last_observation(tmp_path):
     assert a.neighbour_type.tolist() == [AgentType.PEDESTRIAN, AgentType.VEHICLE]
     torch.testing.assert_close(a.neighbour_history[1, 3, :2], torch.tensor([-22.0, 5.0]))
     assert a.neighbour_history_mask[1].tolist() == [True] * 4 + [False] * 2
+
+
+def test_submission_log_counts_object_windows_not_object_ids(tmp_path, monkeypatch, caplog):
+    """Object 10 is in both sequences: 4 object-windows are predicted, of 3 distinct object ids."""
+    pred_file = write_prediction_file(tmp_path / "prediction_test.txt")
+    with pred_file.open("a") as fh:
+        fh.writelines(f"{f} 10 1 {f}.0 {2 * f}.0 0.0 4.0 2.0 1.5 0.0\n" for f in range(12, 18))
+    monkeypatch.chdir(tmp_path)
+    config = REPO / "configs" / "apolloscape" / "cv.yaml"
+    with caplog.at_level("INFO"):
+        assert main(["predict", "--config", str(config), "--data.predict_file", str(pred_file),
+                     "--trainer.enable_progress_bar", "false"]) == 0
+    assert "24 lines for 4 object-windows (3 distinct object ids)" in caplog.text

@@ -19,6 +19,7 @@ from causaltraj.viz import (
     PredictionPlotCallback,
     figure_array,
     log_scene_images,
+    mode_labels,
     plot_scene,
     scene_figure,
 )
@@ -145,3 +146,37 @@ def test_viz_rejects_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match=r"--indices \[20\] outside the test split's 8 scenes"):
         main(["viz", "--config", str(CONFIGS / "gru.yaml"), "--out", str(tmp_path), "--indices", "1", "20",
               "--", "--data.num_test", "8"])
+
+
+def test_mode_labels_never_pile_up_on_one_end_point():
+    ends = np.array([[10.0, 0.0], [10.2, 0.1], [30.0, 5.0], [10.1, -0.1], [50.0, 0.0]])
+    probs = np.array([0.40, 0.30, 0.20, 0.0836, 0.02])
+    labels = mode_labels(ends, probs, span=60.0)
+    # the three most probable: two end within 0.06 × 60 m of each other and share one label
+    assert [text for _, text in labels] == ["0.40 / 0.30", "0.20"]
+    np.testing.assert_allclose(labels[0][0], ends[0])
+    positions = np.array([xy for xy, _ in labels])
+    assert np.hypot(*(positions[0] - positions[1])) > 0.06 * 60.0
+    assert all(len(t.split(" / ")[0]) == 4 for _, t in labels)  # two decimals, never "0.0836"
+
+
+def test_legend_lists_crosswalks_stop_lines_and_each_kind_of_neighbour():
+    import matplotlib.pyplot as plt
+
+    from causaltraj.data.batch import AgentType, collate_samples
+    from causaltraj.data.synthetic import SyntheticConfig, generate_scenes
+    from causaltraj.data.synthetic_datamodule import SyntheticTrajectoryDataset
+
+    ds = SyntheticTrajectoryDataset(generate_scenes(64, "shifted", seed=3, config=SyntheticConfig()), "test")
+    batch = collate_samples([ds[i] for i in range(64)], require_future=True)
+    cw, stop = MAP_FEATURES.index("is_crosswalk"), MAP_FEATURES.index("is_stop_line")
+    has = lambda col: ((batch.map_polylines[..., col].amax(-1) > 0.5) & batch.map_mask).any(-1)  # noqa: E731
+    ped = ((batch.neighbour_type == int(AgentType.PEDESTRIAN)) & batch.neighbour_mask).any(-1)
+    i = int((has(cw) & has(stop) & ped).nonzero()[0, 0])
+    fig, ax = plt.subplots()
+    with torch.no_grad():
+        plot_scene(ax, batch, i, _model().eval()(batch), MAP_FEATURES)
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert {"crosswalk", "stop line", "pedestrian", "history", "ground truth", "lane centre line"} <= set(texts)
+    assert "predicted modes (opacity ∝ p)" in texts
+    plt.close(fig)
