@@ -151,6 +151,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args or args[0] in ("-h", "--help"):
         print(help_text())
         return 0 if args else 2
+    if args[0] not in TOOLS and args[0] not in LIGHTNING_SUBCOMMANDS and not args[0].startswith("-"):
+        sys.stderr.write(f"error: unknown subcommand {args[0]!r}; one of {', '.join(LIGHTNING_SUBCOMMANDS)}, "
+                         f"{', '.join(sorted(TOOLS))}\nusage: causaltraj SUBCOMMAND [options]   (causaltraj --help)\n")
+        return 2
     try:
         if args[0] in TOOLS:
             return _run_tool(args[0], args[1:])

@@ -279,8 +279,8 @@ class CausalTrajCLI(LightningCLI):
         for cb in trainer.callbacks:
             if isinstance(cb, SaveConfigToRunDir):
                 cb.record = self._record
-        if self.subcommand in (None, "fit"):
-            self.check_monitors(trainer)
+        if self.subcommand == "fit" or (self.subcommand is None and self._fixed_run_dir is not None):
+            self.check_monitors(trainer)  # runs that may train (tools that only build a model are not checked)
         return trainer
 
     def check_monitors(self, trainer: Trainer) -> None:

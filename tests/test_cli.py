@@ -220,3 +220,4 @@ def test_top_level_help_lists_every_tool_without_importing_lightning():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
     assert all(name in proc.stdout for name in TOOLS) and "fit" in proc.stdout
+    assert main(["fitt"]) == 2  # an unknown subcommand: one line, without importing Lightning

@@ -129,10 +129,12 @@ def test_bad_run_names_are_refused(tmp_path):
 def test_two_fits_of_one_config_started_together_keep_both_checkpoints(tmp_path):
     """Two processes at the same moment: atomic mkdir gives each its own version folder."""
     procs = [subprocess.Popen(command("fit", "--config", CONFIG, *QUICK), cwd=tmp_path, env=env(),
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(2)]
     for proc in procs:
-        _, err = proc.communicate(timeout=300)
-        assert proc.returncode == 0, err[-3000:]
+        out, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, out[-3000:]
+        # no advertising tip, no deprecation noise from Lightning's own use of torch's pytree API
+        assert "Tip" not in out and "litlogger" not in out and "LeafSpec" not in out, out[-3000:]
     for version in ("version_0", "version_1"):
         run = tmp_path / BASE / version
         for name in ("config.yaml", "checkpoints/best.ckpt", "checkpoints/last.ckpt", "logs/version_0/metrics.csv"):
