@@ -1,4 +1,5 @@
-# Multimodal GRU encoder–decoder on the synthetic confounded-traffic benchmark (2 CPU cores: ~3 min).
+# Multimodal GRU encoder–decoder on the synthetic confounded-traffic benchmark (measured wall time:
+# README, "Two commands").
 #   causaltraj fit  --config configs/synthetic/gru.yaml
 #   causaltraj test --config configs/synthetic/gru.yaml --ckpt_path runs/synthetic/gru/best.ckpt --data.test_split shifted
 seed_everything: 0
