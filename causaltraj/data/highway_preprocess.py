@@ -14,20 +14,9 @@ import os
 import time
 from collections.abc import Sequence
 
-import numpy as np
-
-from causaltraj.data.highway import HighwayFormatError
-from causaltraj.data.highway_cache import (
-    cache_dir,
-    cache_key,
-    cache_size_bytes,
-    read_cache,
-    write_cache,
-)
-from causaltraj.data.highway_dataset import build_samples_from_inputs
-from causaltraj.data.highway_samples import SPLITS, HighwaySampleConfig
 from causaltraj.data.highway_sources import DATASETS, discover_inputs
 from causaltraj.data.plausibility import MAX_SPEED
+from causaltraj.tool_args import ToolParser
 
 
 def _speed(text: str) -> float | None:
@@ -35,7 +24,7 @@ def _speed(text: str) -> float | None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="causaltraj preprocess", description=__doc__.split("\n\n")[1])
+    p = ToolParser(prog="causaltraj preprocess", description=__doc__.split("\n\n")[1])
     p.add_argument("--dataset", choices=DATASETS, required=True)
     p.add_argument("--input", nargs="+", required=True, help="input files or folders")
     p.add_argument("--output", required=True, help="folder that receives <dataset>-<key>/")
@@ -60,6 +49,20 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     args = parser().parse_args(list(argv))
+    # the readers, numpy and torch only now, so that --help starts fast
+    import numpy as np
+
+    from causaltraj.data.highway import HighwayFormatError
+    from causaltraj.data.highway_cache import (
+        cache_dir,
+        cache_key,
+        cache_size_bytes,
+        read_cache,
+        write_cache,
+    )
+    from causaltraj.data.highway_dataset import build_samples_from_inputs
+    from causaltraj.data.highway_samples import SPLITS, HighwaySampleConfig
+
     cfg = HighwaySampleConfig(history_steps=args.history_steps, future_steps=args.future_steps,
                               min_future_steps=args.min_future_steps, accelerate_ratio=args.accelerate_ratio)
     try:

@@ -14,18 +14,12 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from causaltraj.data.nuscenes_cache import build_cache, cache_path
-from causaltraj.data.nuscenes_extract import (
-    SPLITS,
-    ExtractionOptions,
-    NuScenesExtractor,
-    check_layout,
-    split_tokens,
-)
+from causaltraj.data.nuscenes_options import SPLITS, ExtractionOptions
+from causaltraj.tool_args import ToolParser
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="causaltraj preprocess --dataset nuscenes",
+    p = ToolParser(prog="causaltraj preprocess --dataset nuscenes",
                                 description="Extract nuScenes prediction-challenge samples into caches.")
     p.add_argument("--dataset", choices=["nuscenes"], required=True)
     p.add_argument("--dataroot", required=True, help="folder holding <version>/ and maps/")
@@ -54,6 +48,10 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     args = parser().parse_args(list(argv))
+    # the devkit and torch only now, so that --help starts fast
+    from causaltraj.data.nuscenes_cache import build_cache, cache_path
+    from causaltraj.data.nuscenes_extract import NuScenesExtractor, check_layout, split_tokens
+
     options = ExtractionOptions(
         history_seconds=args.history_seconds, future_seconds=args.future_seconds,
         neighbour_radius=args.neighbour_radius, map_extent=tuple(args.map_extent),

@@ -11,19 +11,23 @@ figures depend on it (``--threads`` fixes torch's thread count).
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import platform
 import statistics
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import torch
-from torch import nn
+from causaltraj.tool_args import ToolParser
+
+if TYPE_CHECKING:  # torch is imported where it is used, so that `causaltraj bench --help` starts fast
+    from torch import nn
 
 
 def _checkpoint_mb(model: nn.Module) -> float:
+    import torch
+
     buffer = io.BytesIO()
     torch.save(model.state_dict(), buffer)
     return buffer.tell() / 2**20
@@ -43,6 +47,8 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 1) -> float:
 
 
 def measure(model: nn.Module, single, batch, repeats: int) -> dict[str, float]:
+    import torch
+
     model.eval()
     with torch.no_grad():
         latency = median_ms(lambda: model(single), repeats)
@@ -57,13 +63,15 @@ def measure(model: nn.Module, single, batch, repeats: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj bench", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj bench", description=__doc__.split("\n")[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("overrides", nargs="*", help="extra CLI overrides after --, e.g. -- --data.num_val 128")
     args = parser.parse_args(argv)
+    import torch
+
     if args.threads:
         torch.set_num_threads(args.threads)
     from causaltraj.baselines import GRUPredictor

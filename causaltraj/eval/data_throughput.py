@@ -15,19 +15,10 @@ consumes it.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 
-import torch
-
-from causaltraj.baselines import GRUPredictor
-from causaltraj.data.batch import AGENT_FEATURES, SampleCollator
-from causaltraj.data.random_source import SampleKeyedRandom
-from causaltraj.data.synthetic import SyntheticConfig, generate_scenes
-from causaltraj.data.synthetic_datamodule import SyntheticTrajectoryDataset
-from causaltraj.data.transforms import CurvatureNoise, DropFrames
-from causaltraj.tasks.losses import TrajectoryLoss
+from causaltraj.tool_args import ToolParser
 
 
 def _rate(n: int, fn) -> float:
@@ -37,13 +28,24 @@ def _rate(n: int, fn) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj bench-data", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj bench-data", description=__doc__.split("\n")[0])
     parser.add_argument("--num-scenes", type=int, default=4096)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--train-steps", type=int, default=30)
     parser.add_argument("--bev", action="store_true", help="also rasterise BEV images")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
+    # imported after the arguments are parsed, so that --help starts without torch
+    import torch
+
+    from causaltraj.baselines import GRUPredictor
+    from causaltraj.data.batch import AGENT_FEATURES, SampleCollator
+    from causaltraj.data.random_source import SampleKeyedRandom
+    from causaltraj.data.synthetic import SyntheticConfig, generate_scenes
+    from causaltraj.data.synthetic_datamodule import SyntheticTrajectoryDataset
+    from causaltraj.data.transforms import CurvatureNoise, DropFrames
+    from causaltraj.tasks.losses import TrajectoryLoss
+
     torch.manual_seed(args.seed)
     cfg = SyntheticConfig(with_bev=args.bev)
     generate_scenes(64, "source", seed=args.seed, config=cfg)  # warm-up (imports, allocator)

@@ -17,7 +17,6 @@ exactly as training does. Output: ``domain_stats.md`` (markdown table) and ``dom
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import itertools
@@ -27,7 +26,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-import torch
+
+from causaltraj.tool_args import ToolParser
 
 STATISTICS: tuple[str, ...] = ("speed", "acceleration", "curvature")
 COLUMNS: tuple[str, ...] = ("statistic", "domain_a", "domain_b", "n_a", "n_b", "mean_a", "mean_b", "ks_statistic",
@@ -122,6 +122,8 @@ def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = 
     """Statistics per domain of every target in ``loader`` (SceneBatches): history positions followed
     by the future where it is given. Domains are named by ``domain_names[id]`` or ``domain <id>``;
     with ``pool`` every target goes into one group, ``all``."""
+    import torch
+
     xs, ms, ds = [], [], []
     for batch in loader:
         xy, mask = batch.target_history[..., :2], batch.target_history_mask
@@ -143,7 +145,7 @@ def collect_from_loader(loader, dt: float, domain_names: Sequence[str] | None = 
 
 
 def main(argv: Sequence[str]) -> int:
-    p = argparse.ArgumentParser(prog="causaltraj domain-stats", description=__doc__.split("\n\n")[0])
+    p = ToolParser(prog="causaltraj domain-stats", description=__doc__.split("\n\n")[0])
     p.add_argument("--config", required=True, action="append", help="LightningCLI config(s) of the datamodule")
     p.add_argument("--split", nargs="+", default=["train"], choices=["train", "val", "test"],
                    help="split(s) whose targets are pooled")
@@ -154,9 +156,9 @@ def main(argv: Sequence[str]) -> int:
     p.add_argument("--min-speed", type=float, default=0.5, help="m/s below which curvature is not computed")
     args, rest = p.parse_known_args(list(argv))
     rest = [a for a in rest if a != "--"]
-    from causaltraj.cli import CausalTrajCLI
     from causaltraj.data.datamodule import TrajectoryDataModule
     from causaltraj.tasks.trajectory import TrajectoryTask
+    from causaltraj.trainer_cli import CausalTrajCLI
 
     cli_args = [x for c in args.config for x in ("--config", c)] + rest
     cli = CausalTrajCLI(TrajectoryTask, TrajectoryDataModule, subclass_mode_model=True, subclass_mode_data=True,

@@ -23,28 +23,32 @@ Without ``--ckpt`` the freshly initialised weights are exported (to test a pipel
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import torch
-from torch import Tensor, nn
-
-from causaltraj.data.batch import SceneBatch, collate_samples
 from causaltraj.eval.bench import median_ms
-from causaltraj.eval.export_adapter import DYNAMIC_AXES, FlatPredictor, input_names, noise_shape
-from causaltraj.io import atomic_write, load_state_dict_from
+from causaltraj.io_files import atomic_write
+from causaltraj.tool_args import ToolParser
+
+if TYPE_CHECKING:  # torch and the adapter are imported where used: `causaltraj export --help` starts fast
+    import numpy as np
+    from torch import Tensor, nn
+
+    from causaltraj.data.batch import SceneBatch
+    from causaltraj.eval.export_adapter import FlatPredictor
 
 FORMATS = ("onnx", "torchscript")
 
 
 def load_task_weights(task: nn.Module, ckpt: str | Path) -> None:
     """Load a Lightning checkpoint's ``state_dict`` into ``task`` (metric states may be absent)."""
+    from causaltraj.io import load_state_dict_from
+
     state = load_state_dict_from(ckpt)  # verified, weights-only: never runs code
     missing, unexpected = task.load_state_dict(state, strict=False)
     bad = [k for k in missing if not k.startswith(("val_metrics", "test_metrics"))]
@@ -53,12 +57,20 @@ def load_task_weights(task: nn.Module, ckpt: str | Path) -> None:
 
 
 def _noise(flat: FlatPredictor, batch: SceneBatch, seed: int) -> Tensor | None:
+    import torch
+
+    from causaltraj.eval.export_adapter import noise_shape
+
     if not flat.takes_noise:
         return None
     return torch.randn(noise_shape(flat.model, batch), generator=torch.Generator().manual_seed(seed))
 
 
 def _dynamic_shapes(names: list[str]) -> tuple:
+    import torch
+
+    from causaltraj.eval.export_adapter import DYNAMIC_AXES
+
     dims: dict[str, object] = {}
     per_input = tuple({axis: dims.setdefault(dim, torch.export.Dim.AUTO) for axis, dim in DYNAMIC_AXES.get(n, {}).items()}
                       for n in names)
@@ -67,6 +79,8 @@ def _dynamic_shapes(names: list[str]) -> tuple:
 
 def export_onnx(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Path, dynamic: bool) -> None:
     """torch.export (non-strict) → ONNX (opset 18), written atomically."""
+    import torch
+
     tmp = out.with_name(f".{out.name}.export")
     try:
         with warnings.catch_warnings():
@@ -85,6 +99,8 @@ def export_onnx(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Path, dyna
 def export_torchscript(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Path) -> None:
     """``torch.jit.trace`` of the adapter (shapes generalise where the code has no Python branches
     on sizes; checked on a second batch size below), written atomically."""
+    import torch
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -97,6 +113,8 @@ def export_torchscript(flat: FlatPredictor, inputs: tuple[Tensor, ...], out: Pat
 
 def runner(fmt: str, path: Path, threads: int) -> Callable[[tuple[Tensor, ...]], list[np.ndarray]]:
     """A function running the exported file on flat inputs, returning numpy outputs."""
+    import torch
+
     if fmt == "onnx":
         import onnxruntime as ort
 
@@ -121,6 +139,8 @@ def runner(fmt: str, path: Path, threads: int) -> Callable[[tuple[Tensor, ...]],
 
 def max_errors(reference: tuple[Tensor, ...], outputs: list[np.ndarray], names: list[str]) -> dict[str, float]:
     """Max absolute difference per output (shapes must agree)."""
+    import torch
+
     errors = {}
     for name, ref, out in zip(names, reference, outputs, strict=True):
         if tuple(ref.shape) != tuple(out.shape):
@@ -130,11 +150,13 @@ def max_errors(reference: tuple[Tensor, ...], outputs: list[np.ndarray], names: 
 
 
 def within(reference: tuple[Tensor, ...], outputs: list[np.ndarray], atol: float, rtol: float) -> bool:
+    import torch
+
     return all(bool(torch.allclose(torch.from_numpy(o), r, atol=atol, rtol=rtol)) for r, o in zip(reference, outputs))
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj export", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj export", description=__doc__.split("\n")[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--ckpt", default=None, help="Lightning checkpoint (default: initial weights)")
     parser.add_argument("--format", choices=FORMATS, default="onnx")
@@ -149,10 +171,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=None, help="torch and onnxruntime threads")
     parser.add_argument("overrides", nargs="*", help="config overrides after --, e.g. -- --data.num_val 128")
     args = parser.parse_args(argv)
+    import torch
+
+    from causaltraj.data.batch import collate_samples
+    from causaltraj.eval.compare import _build
+    from causaltraj.eval.export_adapter import FlatPredictor, input_names
+
     if args.threads:
         torch.set_num_threads(args.threads)
     threads = torch.get_num_threads()
-    from causaltraj.eval.compare import _build
 
     cli = _build(args.config, 0, list(args.overrides))
     task, dm = cli.model, cli.datamodule

@@ -28,7 +28,6 @@ metric), ``domain_ks.csv`` and ``generalisation.png`` (one heatmap per model). E
 
 from __future__ import annotations
 
-import argparse
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,7 @@ from causaltraj.eval.tables import (
     markdown_table,
     write_csv,
 )
+from causaltraj.tool_args import ToolParser
 
 
 class SyntheticDomains:
@@ -113,7 +113,7 @@ def run_model(spec: str, domains: list[str], seed: int, overrides: list[str], ck
         row = [Cell(name, train, test) for test in domains]
         cells += row
         try:
-            cli = _build(config, seed, [*own, *overrides])
+            cli = _build(config, seed, [*own, *overrides], run_dir=out_dir / f"{name}_{train}")
             adapter = domain_adapter(cli.datamodule, train_attr, test_attr)
             adapter.train_on(cli.datamodule, train)
             ckpt, _ = fit_or_load(cli, f"{name}_{train}", out_dir, ckpts.get(train))
@@ -242,7 +242,7 @@ def write_outputs(cells: list[Cell], domains: list[str], metric: str, ks_rows: l
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj eval generalisation", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj eval generalisation", description=__doc__.split("\n")[0])
     parser.add_argument("--configs", nargs="+", required=True, help="configs or NAME::CONFIG::OVERRIDES specs")
     parser.add_argument("--domains", nargs="+", default=None, help="default: source shifted (synthetic)")
     parser.add_argument("--train-attr", default=None, help="datamodule attribute selecting the training domain")

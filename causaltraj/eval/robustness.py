@@ -25,13 +25,16 @@ every test metric). Example::
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from causaltraj.data.transforms import BatchTransform, CurvatureNoise, DropFrames
 from causaltraj.eval.compare import _build, evaluate_test, failure_message, fit_or_load, parse_run
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
+from causaltraj.tool_args import ToolParser
+
+if TYPE_CHECKING:  # the transforms (torch) are imported where used: `--help` starts fast
+    from causaltraj.data.transforms import BatchTransform
 
 DEFAULT_CONDITIONS = ("clean", "noise:8", "noise:16", "drop:0.2", "drop:0.4")
 
@@ -48,6 +51,8 @@ class Condition:
 def parse_condition(spec: str, delta: int = 1, dt: float | None = None) -> Condition:
     """``clean`` | ``noise:ALPHA`` | ``noise:ALPHA:positions`` | ``drop:FRACTION`` → :class:`Condition`
     (``:positions``: noisy positions, clean velocity/acceleration columns)."""
+    from causaltraj.data.transforms import CurvatureNoise, DropFrames
+
     kind, _, value = spec.partition(":")
     try:
         if kind == "clean" and not value:
@@ -93,7 +98,7 @@ def run_model(spec: str, conditions: list[str], seed: int, overrides: list[str],
     name, config, own = parse_run(spec)
     results = [RobustnessResult(name, config, c, c) for c in conditions]
     try:
-        cli = _build(config, seed, [*own, *overrides])
+        cli = _build(config, seed, [*own, *overrides], run_dir=out_dir / name)
         dm = cli.datamodule
         ckpt, _ = fit_or_load(cli, name, out_dir, ckpt)
         base = list(dm.eval_transforms)
@@ -159,7 +164,7 @@ def write_tables(results: list[RobustnessResult], out_dir: Path, metrics: list[s
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="causaltraj eval robustness", description=__doc__.split("\n")[0])
+    parser = ToolParser(prog="causaltraj eval robustness", description=__doc__.split("\n")[0])
     parser.add_argument("--configs", nargs="+", required=True,
                         help="configs (or NAME::CONFIG::OVERRIDES run specs, as `causaltraj compare`)")
     parser.add_argument("--ckpts", nargs="*", default=None, help="one checkpoint per config (else train)")
