@@ -53,15 +53,14 @@ Lightning:
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
 import pickle
 import random
 import re
-import struct
 import tempfile
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
