@@ -115,7 +115,15 @@ def _check_ckpt_path(args: Sequence[str]) -> None:
         return
     if not os.path.isfile(value):
         raise CliError(f"--ckpt_path {value}: no such checkpoint file")
-    # verified and loaded weights-only: a damaged or code-carrying checkpoint is refused by name
+
+
+def _verify_ckpt_path(args: Sequence[str]) -> None:
+    """Verify and load a ``--ckpt_path`` file weights-only before LightningCLI's own ``torch.load``
+    of it: a damaged or code-carrying checkpoint is refused with an error naming it
+    (:func:`causaltraj.io.load_checkpoint`), not with PyTorch's anonymous messages."""
+    value = _option_value(args, "--ckpt_path")
+    if value is None or not os.path.isfile(value):
+        return
     from causaltraj.io import load_checkpoint
 
     load_checkpoint(value, what="the --ckpt_path checkpoint")
@@ -170,6 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             given = list(args)
             _check_ckpt_path(args)
             args = _add_stored_config(args)
+            _verify_ckpt_path(args)
             if argv is None and args != given:
                 # LightningCLI (and Lightning's DDP launcher, which re-runs sys.argv) read sys.argv
                 sys.argv[1:] = args

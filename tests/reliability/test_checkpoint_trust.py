@@ -111,10 +111,11 @@ def test_trapped_checkpoint_is_refused_through_the_cli(tmp_path, monkeypatch, gr
         _refused(err, "trapped.ckpt")
         assert not marker.exists(), f"{name}: the checkpoint's code ran"
     # a resume: the run folder's last.ckpt replaced by a trapped one (Lightning resolves "last")
-    last = _trapped(tmp_path / "runs" / "synthetic" / "gru" / "checkpoints" / "last.ckpt", marker, gru_state)
+    # (run folders: "last" resolves to the newest run's checkpoints/last.ckpt)
+    last = _trapped(tmp_path / "runs" / "synthetic" / "gru" / "version_0" / "checkpoints" / "last.ckpt", marker, gru_state)
     with pytest.raises(UnsafeCheckpointError) as err:
         main(["fit", "--config", GRU, "--ckpt_path", "last", *QUICK])
-    _refused(err, str(last))
+    _refused(err, "version_0/checkpoints/last.ckpt")
     assert not marker.exists(), "fit --ckpt_path last: the checkpoint's code ran"
 
 
@@ -176,7 +177,7 @@ def test_removing_a_checkpoint_removes_its_sidecar_and_a_crash_never_leaves_a_st
 def test_a_flipped_weight_in_a_cli_checkpoint_stops_test_and_resume(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["fit", "--config", GRU, *QUICK]) == 0
-    folder = tmp_path / "runs" / "synthetic" / "gru" / "checkpoints"
+    folder = tmp_path / "runs" / "synthetic" / "gru" / "version_0" / "checkpoints"  # the first run's folder
     assert (folder / ("best.ckpt" + HASH_SUFFIX)).is_file() and (folder / ("last.ckpt" + HASH_SUFFIX)).is_file()
     verify_checkpoint(folder / "best.ckpt")
     for name in ("best.ckpt", "last.ckpt"):

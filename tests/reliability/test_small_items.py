@@ -77,7 +77,7 @@ def test_ethucy_comma_separated_file_is_a_wrong_delimiter_not_a_truncated_row(tm
 
 
 def test_a_run_resumed_from_another_folder_does_not_validate_that_folders_best(tmp_path, monkeypatch, capsys):
-    import causaltraj.cli as cli
+    import causaltraj.trainer_cli as trainer_cli
 
     first, second = tmp_path / "a", tmp_path / "b"
     first.mkdir()
@@ -85,14 +85,14 @@ def test_a_run_resumed_from_another_folder_does_not_validate_that_folders_best(t
     monkeypatch.chdir(first)
     assert main(["fit", "--config", GRU, *QUICK]) == 0
     capsys.readouterr()
-    other = first / "runs" / "synthetic" / "gru" / "checkpoints"
+    other = first / "runs" / "synthetic" / "gru" / "version_0" / "checkpoints"
     messages: list[str] = []
-    monkeypatch.setattr(cli, "rank_zero_info", messages.append)
+    monkeypatch.setattr(trainer_cli, "rank_zero_info", messages.append)
     monkeypatch.chdir(second)
     # the same max_epochs: nothing left to train, so this run saves no checkpoint of its own
     assert main(["fit", "--config", GRU, "--ckpt_path", str(other / "last.ckpt"), *QUICK]) == 0
     assert "val/minADE_5" not in capsys.readouterr().out  # no table of the other folder's best.ckpt
-    assert not any(m.startswith("best checkpoint:") for m in messages)
+    assert not any("best checkpoint:" in m for m in messages)
     assert any("no final table" in m and str(other / "best.ckpt") in m for m in messages), messages
 
 
