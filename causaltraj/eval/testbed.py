@@ -363,13 +363,6 @@ def train(pair: str, method_name: str, size: TestbedSize, seed: int, host: str =
                    "parameters": sum(p.numel() for p in model.parameters()), "val": val, **extra}
 
 
-def _atomic_json(path: Path, record: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=1))
-    os.replace(tmp, path)
-
-
 def host_dir(out: Path, host: str = "gru") -> Path:
     """Where a host's runs live: ``out`` itself for the GRU (the layout of every earlier sweep),
     ``out/host_<name>`` for the others, so that ``report --out`` never mixes hosts."""
@@ -388,7 +381,10 @@ def run_cell(pair: str, method: str, seed: int, size: TestbedSize, out: Path, ho
               "commit": os.environ.get("CAUSALTRAJ_COMMIT")}
     if host != "gru":
         record["predictor"] = host
-    _atomic_json(path, record)
+    from causaltraj.eval.tables import atomic_write_text
+
+    # unique temporary name + rename (parallel sweeps over one folder never share a temporary file)
+    atomic_write_text(path, json.dumps(record, indent=1))
     return path
 
 
