@@ -24,11 +24,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from lightning.pytorch import LightningModule, Trainer
-from lightning.pytorch.callbacks import BasePredictionWriter
-from lightning.pytorch.utilities import rank_zero_info
 
 from causaltraj.data.argoverse2.options import FUTURE_STEPS
+from causaltraj.eval.submission_writer import SubmissionWriter
 
 
 def split_sample_id(sample_id: str) -> tuple[str, str]:
@@ -80,7 +78,7 @@ def write_submission(submission: Any, path: str | Path) -> Path:
     return atomic_write(path, submission.to_parquet)
 
 
-class Argoverse2SubmissionWriter(BasePredictionWriter):
+class Argoverse2SubmissionWriter(SubmissionWriter):
     """Args:
     output_path: the submission parquet to write; a relative path is taken inside the run folder
         (``trainer.default_root_dir``, which the CLI points at the run's own folder).
@@ -88,40 +86,14 @@ class Argoverse2SubmissionWriter(BasePredictionWriter):
     """
 
     def __init__(self, output_path: str = "submission.parquet", max_modes: int = 6) -> None:
-        super().__init__(write_interval="batch")
-        self.output_path, self.max_modes = Path(output_path), max_modes
-        self._ids: list[str] = []
-        self._traj: list[torch.Tensor] = []
-        self._probs: list[torch.Tensor] = []
+        super().__init__(output_path)
+        self.max_modes = max_modes
 
-    def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
-        self._ids, self._traj, self._probs = [], [], []
-        if not self.output_path.is_absolute():
-            self.output_path = Path(trainer.default_root_dir) / self.output_path
-
-    def write_on_batch_end(
-        self,
-        trainer: Trainer,
-        pl_module: LightningModule,
-        prediction: Any,
-        batch_indices: Any,
-        batch: Any,
-        batch_idx: int,
-        dataloader_idx: int,
-    ) -> None:
-        self._ids += list(prediction["sample_ids"])
-        self._traj.append(prediction["trajectories_global"].detach().cpu().double())
-        self._probs.append(prediction["probs"].detach().cpu().double())
-
-    def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
-        if not trainer.is_global_zero:
-            return
-        if not self._ids:
-            raise RuntimeError("Argoverse2SubmissionWriter: no prediction was made; nothing to write")
-        submission = to_challenge_submission(self._ids, torch.cat(self._traj), torch.cat(self._probs), self.max_modes)
+    def write_file(self, sample_ids: list[str], trajectories_global: torch.Tensor, probs: torch.Tensor) -> str:
+        submission = to_challenge_submission(sample_ids, trajectories_global, probs, self.max_modes)
         write_submission(submission, self.output_path)
         modes = {len(np.atleast_1d(p)) for p, _ in submission.predictions.values()}
-        rank_zero_info(
-            f"Argoverse 2 submission: {len(self._ids)} tracks of {len(submission.predictions)} scenarios, "
+        return (
+            f"Argoverse 2 submission: {len(sample_ids)} tracks of {len(submission.predictions)} scenarios, "
             f"{sorted(modes)} modes, written to {self.output_path}"
         )

@@ -17,10 +17,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from lightning.pytorch import LightningModule, Trainer
-from lightning.pytorch.callbacks import BasePredictionWriter
-from lightning.pytorch.utilities import rank_zero_info
 
+from causaltraj.eval.submission_writer import SubmissionWriter
 from causaltraj.io_files import atomic_write_bytes
 
 
@@ -60,7 +58,7 @@ def write_submission(predictions: list[Any], path: str | Path) -> Path:
     return atomic_write_bytes(Path(path), json.dumps([p.serialize() for p in predictions]).encode())
 
 
-class NuScenesSubmissionWriter(BasePredictionWriter):
+class NuScenesSubmissionWriter(SubmissionWriter):
     """Args:
     output_path: the submission JSON to write; a relative path is taken inside the run folder
         (``trainer.default_root_dir``, which the CLI points at the run's own folder).
@@ -68,37 +66,11 @@ class NuScenesSubmissionWriter(BasePredictionWriter):
     """
 
     def __init__(self, output_path: str = "submission.json", max_modes: int = 25) -> None:
-        super().__init__(write_interval="batch")
-        self.output_path, self.max_modes = Path(output_path), max_modes
-        self._predictions: list[Any] = []
+        super().__init__(output_path)
+        self.max_modes = max_modes
 
-    def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
-        self._predictions = []
-        if not self.output_path.is_absolute():
-            self.output_path = Path(trainer.default_root_dir) / self.output_path
-
-    def write_on_batch_end(
-        self,
-        trainer: Trainer,
-        pl_module: LightningModule,
-        prediction: Any,
-        batch_indices: Any,
-        batch: Any,
-        batch_idx: int,
-        dataloader_idx: int,
-    ) -> None:
-        self._predictions += to_devkit_predictions(
-            list(prediction["sample_ids"]), prediction["trajectories_global"], prediction["probs"], self.max_modes
-        )
-
-    def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
-        if not trainer.is_global_zero:
-            return
-        if not self._predictions:
-            raise RuntimeError("NuScenesSubmissionWriter: no prediction was made; nothing to write")
-        write_submission(self._predictions, self.output_path)
-        modes = {p.number_of_modes for p in self._predictions}
-        rank_zero_info(
-            f"nuScenes submission: {len(self._predictions)} agents, {sorted(modes)} modes, written to "
-            f"{self.output_path}"
-        )
+    def write_file(self, sample_ids: list[str], trajectories_global: torch.Tensor, probs: torch.Tensor) -> str:
+        predictions = to_devkit_predictions(sample_ids, trajectories_global, probs, self.max_modes)
+        write_submission(predictions, self.output_path)
+        modes = {p.number_of_modes for p in predictions}
+        return f"nuScenes submission: {len(predictions)} agents, {sorted(modes)} modes, written to {self.output_path}"
