@@ -17,7 +17,7 @@ from causaltraj.tool_args import ToolParser
 
 ETHUCY_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 NUSCENES_LOCATIONS = ("boston-seaport", "singapore-hollandvillage", "singapore-onenorth", "singapore-queenstown")
-#: the tables the nuScenes reader opens (``causaltraj.data.nuscenes.extract.TABLES``)
+#: the tables the nuScenes reader opens (``causaltraj.data.nuscenes.extract.TABLES`` is this tuple)
 NUSCENES_TABLES = (
     "category",
     "attribute",

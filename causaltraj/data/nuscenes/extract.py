@@ -34,28 +34,14 @@ from pathlib import Path
 import numpy as np
 
 from causaltraj.data.batch import AgentType
-from causaltraj.data.check import DataNotFoundError, data_not_found
+from causaltraj.data.check import NUSCENES_TABLES, DataNotFoundError, data_not_found
 from causaltraj.data.nuscenes.map import LaneIndex
 from causaltraj.data.nuscenes.options import SPLITS, ExtractionOptions
 
 #: nuScenes locations; a sample's ``domain`` is its location's index here
 REGIONS: tuple[str, ...] = ("singapore-onenorth", "singapore-queenstown", "singapore-hollandvillage", "boston-seaport")
-#: the 13 tables ``NuScenes`` loads
-TABLES: tuple[str, ...] = (
-    "category",
-    "attribute",
-    "visibility",
-    "instance",
-    "sensor",
-    "calibrated_sensor",
-    "ego_pose",
-    "log",
-    "scene",
-    "sample",
-    "sample_data",
-    "sample_annotation",
-    "map",
-)
+#: the 13 tables ``NuScenes`` loads (named once, in the torch-free layout check)
+TABLES: tuple[str, ...] = NUSCENES_TABLES
 DT = 0.5  # s between nuScenes samples (2 Hz)
 BEV_LAYERS: tuple[str, ...] = ("map_r", "map_g", "map_b", "agents_r", "agents_g", "agents_b")
 
