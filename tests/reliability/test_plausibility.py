@@ -85,40 +85,14 @@ def test_a_highway_jump_is_an_error_naming_file_line_and_vehicle(tmp_path):
     with pytest.raises(HighwayFormatError, match=rf"jump.csv:7: vehicle {vehicle} moves .* max_speed = 100"):
         read_ngsim_csv(bad)
     assert read_ngsim_csv(bad, max_speed=None)
-    assert (
-        preprocess(
-            [
-                "--dataset",
-                "ngsim",
-                "--input",
-                str(bad),
-                "--output",
-                str(tmp_path / "c"),
-                "--no-progress",
-                "--workers",
-                "1",
-            ]
-        )
-        == 2
-    )
-    assert (
-        preprocess(
-            [
-                "--dataset",
-                "ngsim",
-                "--input",
-                str(bad),
-                "--output",
-                str(tmp_path / "c"),
-                "--no-progress",
-                "--workers",
-                "1",
-                "--max-speed",
-                "none",
-            ]
-        )
-        == 0
-    )
+    assert _preprocess_ngsim(bad, tmp_path / "c") == 2
+    assert _preprocess_ngsim(bad, tmp_path / "c", "--max-speed", "none") == 0
+
+
+def _preprocess_ngsim(source: Path, output: Path, *flags: str) -> int:
+    """Exit status of ``causaltraj data preprocess`` on one NGSIM file (one worker, no progress bar)."""
+    args = ["--dataset", "ngsim", "--input", str(source), "--output", str(output), "--no-progress", "--workers", "1"]
+    return preprocess([*args, *flags])
 
 
 def _tidy(path: Path, feet: bool, units_column: str | None = None) -> Path:
@@ -147,37 +121,5 @@ def test_a_tidy_table_without_a_units_column_needs_units(tmp_path):
         NgsimDataModule(files=[str(feet)], map_source="none").samples()
     samples = NgsimDataModule(files=[str(feet)], map_source="none", units="ft").samples()
     assert samples.num_samples > 0
-    assert (
-        preprocess(
-            [
-                "--dataset",
-                "ngsim",
-                "--input",
-                str(feet),
-                "--output",
-                str(tmp_path / "c"),
-                "--no-progress",
-                "--workers",
-                "1",
-            ]
-        )
-        == 2
-    )
-    assert (
-        preprocess(
-            [
-                "--dataset",
-                "ngsim",
-                "--input",
-                str(feet),
-                "--output",
-                str(tmp_path / "c"),
-                "--no-progress",
-                "--workers",
-                "1",
-                "--units",
-                "ft",
-            ]
-        )
-        == 0
-    )
+    assert _preprocess_ngsim(feet, tmp_path / "c") == 2
+    assert _preprocess_ngsim(feet, tmp_path / "c", "--units", "ft") == 0
