@@ -227,48 +227,14 @@ def test_preprocess_command_writes_the_cache_training_reads(root, tmp_path, monk
 
     reference = _reference_cache(root)  # single-process, in-process extraction of the val split
     out = tmp_path / "pre"
-    assert (
-        preprocess(
-            [
-                "--dataset",
-                "nuscenes",
-                "--dataroot",
-                str(root),
-                "--version",
-                fx.VERSION,
-                "--output",
-                str(out),
-                "--workers",
-                "2",
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    source = ["--dataset", "nuscenes", "--dataroot", str(root), "--version", fx.VERSION, "--output", str(out)]
+    assert preprocess([*source, "--workers", "2", "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert "samples/s" in text and "estimated" in text
     folders = sorted(p.name for p in (out / fx.VERSION).iterdir())
     assert len(folders) == 3 and not any(f.startswith(".") for f in folders)  # no temporary folder left
     assert all((out / fx.VERSION / f / "meta.json").is_file() for f in folders)
-    assert (
-        preprocess(
-            [
-                "--dataset",
-                "nuscenes",
-                "--dataroot",
-                str(root),
-                "--version",
-                fx.VERSION,
-                "--output",
-                str(out),
-                "--splits",
-                "val",
-                "--overwrite",
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    assert preprocess([*source, "--splits", "val", "--overwrite", "--no-progress"]) == 0
     assert sorted(p.name for p in (out / fx.VERSION).iterdir()) == folders  # replaced in place, nothing left over
     # training reads only the cache: the devkit must not be opened again
     import causaltraj.data.nuscenes.extract as extract_mod
