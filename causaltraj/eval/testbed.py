@@ -550,6 +550,29 @@ def _metric(record: dict, name: str, key: str) -> float | None:
     return None
 
 
+def _differences(
+    by: dict, pair: str, seeds: Sequence[int], k: str, method: str, column: str, minus: str | None = None
+) -> list[float]:
+    """``column`` of ``method`` per seed (``k``: the metric key), minus ``minus``'s of the same seed
+    when given; seeds where either run or value is missing are left out."""
+    vals = []
+    for s in seeds:
+        a = by.get((pair, method, s))
+        b = by.get((pair, minus, s)) if minus else None
+        if a is None or (minus and b is None):
+            continue
+        va = _metric(a, column, k)
+        vb = _metric(b, column, k) if b is not None else 0.0
+        if va is not None and vb is not None:
+            vals.append(va - vb)
+    return vals
+
+
+def _paired_cell(d: Sequence[float]) -> str:
+    """Mean paired difference and in how many seeds it is negative (``–`` without pairs)."""
+    return "–" if not d else f"{np.mean(d):+.3f} ({sum(x < 0 for x in d)}/{len(d)})"
+
+
 def _mean_sd(values: Sequence[float]) -> str:
     if not values:
         return "–"
@@ -579,17 +602,7 @@ def report(out: Path, doc: Path | None = None, metrics: Sequence[str] = ("minADE
         columns = ["overall", "worst", *groups, *effects]
 
         def values(m: str, col: str, minus: str | None = None, pair=pair, seeds=seeds, k=k) -> list[float]:
-            vals = []
-            for s in seeds:
-                a = by.get((pair, m, s))
-                b = by.get((pair, minus, s)) if minus else None
-                if a is None or (minus and b is None):
-                    continue
-                va = _metric(a, col, k)
-                vb = _metric(b, col, k) if b is not None else 0.0
-                if va is not None and vb is not None:
-                    vals.append(va - vb)
-            return vals
+            return _differences(by, pair, seeds, k, m, col, minus)
 
         head = [
             "method",
@@ -670,12 +683,72 @@ def report(out: Path, doc: Path | None = None, metrics: Sequence[str] = ("minADE
                 ]
             )
         )
+    sections.append(_summary(by, metrics[0]))
     write_csv(out / "testbed.csv", ["pair", "metric", "method", "seed", *CSV_COLUMNS, "fit_seconds"], csv_rows)
     text = "\n".join(sections)
     atomic_write_text(out / "testbed.md", text)
     if doc is not None:
         atomic_write_text(doc, splice(doc.read_text() if doc.exists() else "", text))
     return text
+
+
+#: (method, its control, what the paired difference asks): a difference near 0 says the part that
+#: differs does not matter; the control is the run of the same seed
+CONTROLS: tuple[tuple[str, str, str], ...] = (
+    ("backdoor_only", "backdoor_gaussian", "strength-0.2 strata: does the diffusion model matter, or any jitter?"),
+    ("backdoor_strata", "strata_gaussian", "strength-1.0 strata: draws from P(S) or Gaussian moves of their size?"),
+    ("backdoor_strata", "map_blind", "strength-1.0 strata: more than deleting the map?"),
+    ("two_step_strata", "backdoor_strata", "the paper's two-step schedule against joint training"),
+    ("both_output", "counterfactual_output", "adding strength-0.2 strata to the output counterfactual"),
+    ("both_strata_output", "counterfactual_output", "adding strength-1.0 strata to the output counterfactual"),
+    ("both_strata_output", "backdoor_strata", "adding the output counterfactual to strength-1.0 strata"),
+    ("counterfactual_output", "counterfactual_context", "output subtraction against context subtraction"),
+    ("counterfactual_hidden", "counterfactual_context", "decoder-state subtraction against context subtraction"),
+    ("tde_mean_history", "tde", "mean-history X_c against the zero token"),
+)
+
+
+def _summary(by: dict, metric: str) -> str:
+    """Two wide tables over every pair: each method against the plain host, and each control pair
+    (:data:`CONTROLS`); cells are mean paired differences (m) and the seeds in which they are < 0."""
+    pairs = [p for p in DOMAIN_PAIRS if any(key[0] == p for key in by)]
+    if not pairs:
+        return ""
+    ks = {p: metric.format(k=next(r["size"]["num_modes"] for key, r in by.items() if key[0] == p)) for p in pairs}
+    seeds = {p: sorted({key[2] for key in by if key[0] == p}) for p in pairs}
+    columns = ("overall", "worst", "do(A)", "do(C)")
+    head = ["method", *[f"{p}: Δ {c}" for p in pairs for c in columns]]
+    methods = [m for m in METHODS if m not in ("erm", "oracle", "cause_oracle") and any(key[1] == m for key in by)]
+
+    def cells(m: str, minus: str) -> list[str]:
+        return [_paired_cell(_differences(by, p, seeds[p], ks[p], m, c, minus)) for p in pairs for c in columns]
+
+    against_host = [[m, *cells(m, "erm")] for m in methods]
+    controls = [
+        [f"{m} − {c}", question, *cells(m, c)]
+        for m, c, question in CONTROLS
+        if any(key[1] == m for key in by) and any(key[1] == c for key in by)
+    ]
+    from causaltraj.eval.tables import markdown_table
+
+    metric_name = ", ".join(sorted(set(ks.values())))
+    parts = [
+        f"### Summary: every method − the plain host, both pairs ({metric_name}; interventional-effect errors)",
+        "",
+        "Mean paired difference over seeds (m; negative = lower than the plain host of the same seed) and "
+        "in how many seeds it is lower:",
+        "",
+        markdown_table(head, against_host),
+        "",
+    ]
+    if controls:
+        parts += [
+            "### Controls: which part of a mechanism matters",
+            "",
+            markdown_table(["difference", "question", *head[1:]], controls),
+            "",
+        ]
+    return "\n".join(parts)
 
 
 #: keys of a run's strata diagnostics (:func:`strata_diagnostics`) in the report, and their headers

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from causaltraj.eval import testbed
-from causaltraj.eval.testbed import TestbedSize, main, report
+from causaltraj.eval.testbed import GROUP_NAMES, TestbedSize, main, report
 
 TINY = [
     "--num-train",
@@ -166,3 +166,45 @@ def test_map_blind_control_cannot_see_the_map():
         assert not torch.allclose(plain(batch).trajectories, plain(remove_map(batch)).trajectories)
     out = testbed.evaluate(blind, "map_confounded", testbed.METHODS["map_blind"], size, seed=0)
     assert out["effects"]["do(A)"]["predicted"] == 0.0
+
+
+def _record(pair: str, method: str, seed: int, overall: float, do_a: float) -> dict:
+    """A result.json of the shape ``run_cell`` writes, with chosen numbers."""
+    groups = {g: {"minADE_1": overall + i, "minFDE_1": 2 * overall, "count": 10} for i, g in enumerate(GROUP_NAMES)}
+    return {
+        "pair": pair,
+        "method": method,
+        "seed": seed,
+        "size": {"num_modes": 1},
+        "fit": {"fit_seconds": 1.0, "epochs": 1},
+        "test": {
+            "overall": {"minADE_1": overall, "minFDE_1": 2 * overall},
+            "groups": groups,
+            "effects": {"do(A)": {"error": do_a, "true": 0.0}, "do(C)": {"error": 1.0, "true": 1.0}},
+        },
+    }
+
+
+def test_summary_and_control_tables_are_per_seed_differences(tmp_path):
+    values = {  # (method, seed) → (overall minADE_1, do(A) error)
+        ("erm", 0): (3.0, 2.0),
+        ("erm", 1): (4.0, 3.0),
+        ("erm", 2): (5.0, 1.0),
+        ("backdoor_strata", 0): (2.5, 0.0),
+        ("backdoor_strata", 1): (4.5, 0.0),
+        ("backdoor_strata", 2): (4.0, 0.0),
+        ("map_blind", 0): (2.0, 0.0),
+        ("map_blind", 1): (4.0, 0.0),  # seed 2 missing: the control pair has two seeds
+    }
+    for (method, seed), (overall, do_a) in values.items():
+        path = tmp_path / "map_confounded" / method / f"seed_{seed}" / "result.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps(_record("map_confounded", method, seed, overall, do_a)))
+    text = report(tmp_path)
+    summary = text.split("### Summary")[1]
+    # backdoor_strata − erm: −0.5, +0.5, −1.0 → mean −0.333, lower in 2 of 3; do(A): −2, −3, −1
+    assert "| backdoor_strata | -0.333 (2/3) | -0.333 (2/3) | -2.000 (3/3) | +0.000 (0/3) |" in summary
+    # the control pair, only over the seeds both have: +0.5, +0.5
+    control = "| backdoor_strata − map_blind | strength-1.0 strata: more than deleting the map? | +0.500 (0/2) |"
+    assert control in summary
+    assert "backdoor_only − backdoor_gaussian" not in summary  # neither was run
