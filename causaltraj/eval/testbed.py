@@ -252,8 +252,10 @@ def map_token_dim(host: nn.Module) -> int | None:
 
 
 def applicable(method: Method, host: str) -> bool:
-    """False for a backdoor method on a host without map tokens (CS-LSTM)."""
-    return not (method.wrapper is not None and method.wrapper.get("backdoor") is not None and host == "cslstm")
+    """False for a method about the map on a host that reads none (CS-LSTM): a backdoor (it
+    stratifies map tokens) and ``map_blind`` (the plain host itself there)."""
+    about_map = method.map_blind or (method.wrapper is not None and method.wrapper.get("backdoor") is not None)
+    return not (about_map and host == "cslstm")
 
 
 def build_model(method: Method, size: TestbedSize, host: str = "gru") -> nn.Module:
@@ -827,7 +829,7 @@ def main(argv: Sequence[str]) -> int:
     size = TestbedSize(**{f: getattr(args, f) for f in asdict(TestbedSize())})
     methods = [m for m in args.methods if applicable(METHODS[m], args.host)]
     for m in sorted(set(args.methods) - set(methods), key=args.methods.index):
-        print(f"{args.pair} {m}: skipped, host {args.host!r} has no map tokens for its backdoor", flush=True)
+        print(f"{args.pair} {m}: skipped, host {args.host!r} reads no map", flush=True)
     for seed in args.seeds:  # seed-major: a partial sweep has complete pairs early
         for m in methods:
             start = time.perf_counter()

@@ -208,3 +208,12 @@ def test_summary_and_control_tables_are_per_seed_differences(tmp_path):
     control = "| backdoor_strata − map_blind | strength-1.0 strata: more than deleting the map? | +0.500 (0/2) |"
     assert control in summary
     assert "backdoor_only − backdoor_gaussian" not in summary  # neither was run
+
+
+def test_methods_about_the_map_are_skipped_for_a_host_that_reads_none():
+    from causaltraj.eval.testbed import METHODS, applicable
+
+    assert not applicable(METHODS["backdoor_strata"], "cslstm")
+    assert not applicable(METHODS["map_blind"], "cslstm")  # it would be the plain CS-LSTM again
+    assert applicable(METHODS["counterfactual_output"], "cslstm")
+    assert all(applicable(METHODS[m], "pgp") for m in ("backdoor_strata", "map_blind", "tde"))
