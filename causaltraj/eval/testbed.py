@@ -789,6 +789,92 @@ def splice(document: str, tables: str) -> str:
 
 
 # ------------------------------------------------------------------------------------------------
+# TDE: what each α would have given on the test domain
+# ------------------------------------------------------------------------------------------------
+
+
+def tde_alpha_curves(
+    out: Path, methods: Sequence[str] = ("tde",), alphas: Sequence[float] = _TDE_ALPHAS, host: str = "gru"
+) -> str:
+    """For every finished run of a ``tde`` method: its saved weights scored on the **test** domain at
+    each α (overall, worst group, do(A) effect error), beside the α that validation chose. Validation
+    is in the training domain, so this asks whether *any* α would have helped out of domain (an
+    oracle choice no user can make), i.e. whether selection or the mechanism is what fails.
+
+    Each run's curve is stored as ``tde_alpha.json`` beside its ``result.json`` (a rerun reads it);
+    returns a markdown table per pair and writes it to ``OUT/tde_alpha.md``."""
+    from causaltraj.eval.tables import atomic_write_text, markdown_table
+    from causaltraj.io import load_checked
+
+    root = host_dir(out, host)
+    sections = []
+    for pair in DOMAIN_PAIRS:
+        rows = []
+        for method in methods:
+            curves = []
+            for path in sorted((root / pair / method).glob("seed_*/result.json")):
+                cache = path.with_name("tde_alpha.json")
+                record = json.loads(path.read_text())
+                if cache.exists() and json.loads(cache.read_text()).get("alphas") == [float(a) for a in alphas]:
+                    curves.append(json.loads(cache.read_text()))
+                    continue
+                size = TestbedSize(**record["size"])
+                model = build_model(METHODS[method], size, record.get("predictor", host))
+                model.load_state_dict(load_checked(path.with_name("model.pt")))
+                scores = []
+                for a in alphas:
+                    model.tde_alpha = float(a)
+                    t = evaluate(model, pair, METHODS[method], size, record["seed"], record.get("predictor", host))
+                    scores.append({c: _metric({"test": t}, c, f"minADE_{size.num_modes}") for c in CSV_COLUMNS})
+                curve = {
+                    "alphas": [float(a) for a in alphas],
+                    "chosen": record["fit"].get("tde_alpha"),
+                    "at_chosen": {c: _metric(record, c, f"minADE_{size.num_modes}") for c in CSV_COLUMNS},
+                    "scores": scores,
+                }
+                atomic_write_text(cache, json.dumps(curve, indent=1))
+                curves.append(curve)
+            if not curves:
+                continue
+            for column in ("overall", "worst", "do(A)"):
+                per_alpha = [[c["scores"][j][column] for c in curves] for j in range(len(alphas))]
+                chosen = [c["at_chosen"][column] for c in curves]  # the run's own test record
+                best = [min(c["scores"][j][column] for j in range(len(alphas))) for c in curves]
+                gain = [b - ch for b, ch in zip(best, chosen)]
+                lower = sum(g < 0 for g in gain)
+                rows.append(
+                    [
+                        method,
+                        column,
+                        len(curves),
+                        ", ".join(f"{c['chosen']:g}" for c in curves),
+                        *[_mean_sd(v) for v in per_alpha],
+                        f"{np.mean(gain):+.3f} ({lower}/{len(gain)})",
+                    ]
+                )
+        if rows:
+            head = ["method", "test metric", "seeds", "α chosen on validation", *[f"α = {a:g}" for a in alphas]]
+            sections.append(
+                "\n".join(
+                    [
+                        f"### {pair}: test-domain minADE / effect error at each α (m)",
+                        "",
+                        "Last column: the best α per seed *on the test domain* minus the α validation chose "
+                        "(how much an oracle choice of α would gain; seeds where it gains anything).",
+                        "",
+                        markdown_table([*head, "oracle α − chosen α"], rows),
+                        "",
+                    ]
+                )
+            )
+    if not sections:
+        raise FileNotFoundError(f"no finished runs of {list(methods)} under {root}")
+    text = "\n".join(sections)
+    atomic_write_text(root / "tde_alpha.md", text)
+    return text
+
+
+# ------------------------------------------------------------------------------------------------
 # command line
 # ------------------------------------------------------------------------------------------------
 
@@ -818,6 +904,13 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("runs/testbed"))
     rep.add_argument("--doc", type=Path, default=None, help="also write the tables to this markdown file")
     rep.add_argument("--host", choices=HOSTS, default="gru", help="report the runs of this host (OUT/host_<name>)")
+    alpha = sub.add_parser(
+        "alpha", help="TDE runs' saved weights scored on the test domain at every α", allow_abbrev=False
+    )
+    alpha.add_argument("--out", type=Path, default=Path("runs/testbed"))
+    tde_methods = [m for m, v in METHODS.items() if v.wrapper is not None and v.wrapper.get("combine") == "tde"]
+    alpha.add_argument("--methods", nargs="+", choices=tde_methods, default=["tde"])
+    alpha.add_argument("--host", choices=HOSTS, default="gru")
     return p
 
 
@@ -825,6 +918,9 @@ def main(argv: Sequence[str]) -> int:
     args = _parser().parse_args(list(argv))
     if args.command == "report":
         print(report(host_dir(args.out, args.host), args.doc))
+        return 0
+    if args.command == "alpha":
+        print(tde_alpha_curves(args.out, args.methods, host=args.host))
         return 0
     size = TestbedSize(**{f: getattr(args, f) for f in asdict(TestbedSize())})
     methods = [m for m in args.methods if applicable(METHODS[m], args.host)]

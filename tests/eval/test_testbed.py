@@ -217,3 +217,23 @@ def test_methods_about_the_map_are_skipped_for_a_host_that_reads_none():
     assert not applicable(METHODS["map_blind"], "cslstm")  # it would be the plain CS-LSTM again
     assert applicable(METHODS["counterfactual_output"], "cslstm")
     assert all(applicable(METHODS[m], "pgp") for m in ("backdoor_strata", "map_blind", "tde"))
+
+
+def test_tde_alpha_curves_score_the_saved_weights_at_every_alpha(tmp_path):
+    """α = the one validation chose reproduces the run's recorded test metric from its saved weights;
+    α = 0 is the factual model, scored independently; a rerun reads the stored curve."""
+    out = tmp_path / "tb"
+    args = ["run", "--pair", "map_confounded", "--methods", "erm", "tde", "--seeds", "0", "--out", str(out), *TINY]
+    assert main(args) == 0
+    text = testbed.tde_alpha_curves(out)
+    curve = json.loads((out / "map_confounded/tde/seed_0/tde_alpha.json").read_text())
+    record = json.loads((out / "map_confounded/tde/seed_0/result.json").read_text())
+    erm = json.loads((out / "map_confounded/erm/seed_0/result.json").read_text())
+    chosen = curve["alphas"].index(record["fit"]["tde_alpha"])
+    assert curve["scores"][chosen]["overall"] == pytest.approx(record["test"]["overall"]["minADE_1"], rel=1e-6)
+    # trained factual-only from the same seed: at α = 0 the TDE wrapper is the plain host
+    assert curve["scores"][0]["overall"] == pytest.approx(erm["test"]["overall"]["minADE_1"], rel=1e-6)
+    assert "| tde | overall | 1 |" in text and "α = 1" in text
+    stamp = (out / "map_confounded/tde/seed_0/tde_alpha.json").stat().st_mtime_ns
+    testbed.tde_alpha_curves(out)
+    assert (out / "map_confounded/tde/seed_0/tde_alpha.json").stat().st_mtime_ns == stamp
