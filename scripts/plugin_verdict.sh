@@ -2,9 +2,10 @@
 # The runs behind the plug-in verdict (docs/causal_plugin.md, "Verdict"; tables in docs/causal_testbed.md).
 #
 #   gru    every method of the causal testbed around the GRU host, on both planted-shortcut pairs
-#   hosts  the screening set (one method per mechanism and option that the GRU grid left standing,
-#          with the plain host and the first version as references) around CS-LSTM, PGP and the
-#          native model's host; a backdoor method is skipped for a host without map tokens (CS-LSTM)
+#   hosts  a screening set around the native model's host (both pairs), PGP and CS-LSTM (the
+#          history pair only: PGP's lane graph and CS-LSTM read nothing of the zebra style, so the map
+#          pair plants no shortcut in them — their do(A) effect is exactly 0): the plain host, the
+#          first version, and the variants of each mechanism that the GRU grid left standing
 #
 # Seeds 0-4, seed-major (every method gets seed s before any gets s + 1), resumable: a finished
 # (host, pair, method, seed) is skipped, so rerun the same command after an interruption. One torch
@@ -22,13 +23,12 @@ GRU_METHODS=(erm plugin reweight group_dro augment oracle cause_oracle
   backdoor_only backdoor_strata backdoor_gaussian strata_gaussian two_step_strata
   counterfactual_context counterfactual_learned counterfactual_output counterfactual_hidden tde
   tde_mean_history both_output both_hidden both_tde both_strata_output both_strata_tde map_blind)
-HOST_METHODS=(erm plugin cause_oracle backdoor_only backdoor_strata map_blind
-  counterfactual_context counterfactual_output counterfactual_hidden tde both_output both_strata_output)
+HOST_METHODS=(erm plugin cause_oracle backdoor_strata counterfactual_output tde both_output both_strata_output)
 
-run_pairs() {  # run_pairs HOST METHOD...: both pairs in parallel, wait for both
-  local host=$1; shift
+run_pairs() {  # run_pairs HOST "PAIR..." METHOD...: the pairs in parallel, wait for all
+  local host=$1 pairs=$2; shift 2
   local pids=()
-  for pair in "${PAIRS[@]}"; do
+  for pair in $pairs; do
     causaltraj testbed run --pair "$pair" --host "$host" --seeds "${SEEDS[@]}" --out "$OUT" --methods "$@" &
     pids+=($!)
   done
@@ -36,12 +36,19 @@ run_pairs() {  # run_pairs HOST METHOD...: both pairs in parallel, wait for both
 }
 
 if [[ $PART == gru || $PART == all ]]; then
-  run_pairs gru "${GRU_METHODS[@]}"
+  run_pairs gru "${PAIRS[*]}" "${GRU_METHODS[@]}"
   causaltraj testbed report --out "$OUT"
 fi
 if [[ $PART == hosts || $PART == all ]]; then
-  for host in cslstm pgp causaltraj; do
-    run_pairs "$host" "${HOST_METHODS[@]}"
-    causaltraj testbed report --out "$OUT" --host "$host"
-  done
+  run_pairs causaltraj "${PAIRS[*]}" "${HOST_METHODS[@]}" map_blind
+  causaltraj testbed report --out "$OUT" --host causaltraj
+  # PGP and CS-LSTM side by side, one core each (a backdoor method is skipped for CS-LSTM: no map tokens)
+  causaltraj testbed run --pair history_confounded --host pgp --seeds "${SEEDS[@]}" --out "$OUT" \
+    --methods "${HOST_METHODS[@]}" &
+  pgp=$!
+  causaltraj testbed run --pair history_confounded --host cslstm --seeds "${SEEDS[@]}" --out "$OUT" \
+    --methods "${HOST_METHODS[@]}"
+  wait "$pgp"
+  causaltraj testbed report --out "$OUT" --host pgp
+  causaltraj testbed report --out "$OUT" --host cslstm
 fi
