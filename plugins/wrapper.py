@@ -367,7 +367,8 @@ class CausalWrapper(nn.Module):
     ) -> dict[float, float]:
         """Choose α of ``tde`` on held-out data; sets ``tde_alpha`` and the reference Ȳ_c.
 
-        Two passes over ``batches`` (each with a future): the first averages the counterfactual
+        Two passes over ``batches`` (each with a future; a re-iterable such as a DataLoader is read
+        twice, a one-shot iterator is stored first): the first averages the counterfactual
         context over every sample (Ȳ_c), the second scores every α in one go — the factual and
         counterfactual passes are computed once per batch and the candidates are a broadcast axis
         (Y(α) = Y_f − α·E). The score is minADE_k over the ``k`` most likely modes of Y(α) (``k`` = all
@@ -378,7 +379,8 @@ class CausalWrapper(nn.Module):
         """
         if self.combine != "tde" or self.counterfactual is None:
             raise ValueError(f"calibrate_tde needs combine='tde' and a counterfactual (combine={self.combine!r})")
-        batches = list(batches)
+        if iter(batches) is batches:  # a one-shot iterator: the two passes need it stored
+            batches = list(batches)
         was_training = self.training
         self.eval()
         try:
@@ -390,7 +392,7 @@ class CausalWrapper(nn.Module):
         self.tde_alpha = float(alphas[best])
         return {float(x): v for x, v in zip(alphas, scores)}
 
-    def _score_alphas(self, batches: list[SceneBatch], alphas: Tensor, k: int | None, seed: int) -> list[float]:
+    def _score_alphas(self, batches: Iterable[SceneBatch], alphas: Tensor, k: int | None, seed: int) -> list[float]:
         from causaltraj.metrics.functional import ade_per_mode, top_k_modes
 
         total, count = None, 0

@@ -7,7 +7,8 @@ process's batch), ``train/loss_epoch`` (all processes), ``val/minADE_5``, ``test
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+from collections.abc import Iterable, Iterator, Sequence
 
 import lightning.pytorch as pl
 import torch
@@ -61,6 +62,13 @@ class TrajectoryTask(pl.LightningModule):
         ``check_sensitivity(batch, map_features)`` method (:class:`causaltraj.CausalWrapper`)
         measures its response to each input group against its host's and warns about groups
         that vanished (one batch, no gradient, the random state untouched). ``False`` skips it.
+    tde_calibration: for a ``CausalWrapper`` with ``combine="tde"`` and a counterfactual, choose α
+        (and the reference Ȳ_c) on the validation data at the start of every validation epoch
+        (:meth:`causaltraj.CausalWrapper.calibrate_tde`, α ∈ ``tde_alphas``, minADE over all modes;
+        the random state is restored), so that the val metrics, the checkpoint selected on them and
+        the α saved in it belong together; logged as ``val/tde_alpha``. Under DDP rank 0's choice
+        (on its shard) is broadcast. ``False``: α stays as constructed.
+    tde_alphas: the candidates.
     """
 
     def __init__(
@@ -74,6 +82,8 @@ class TrajectoryTask(pl.LightningModule):
         init_weights: str | None = None,
         group_objective: nn.Module | None = None,
         sensitivity_guard: bool = True,
+        tde_calibration: bool = True,
+        tde_alphas: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
     ) -> None:
         super().__init__()
         # Under LightningCLI the hparams are the parsed config (class paths, plain values), which lets
@@ -94,6 +104,9 @@ class TrajectoryTask(pl.LightningModule):
         self.init_weights = init_weights
         self.group_objective = group_objective
         self.sensitivity_guard = sensitivity_guard
+        self.tde_calibration, self.tde_alphas = tde_calibration, [float(a) for a in tde_alphas]
+        #: validation minADE of every α candidate at the last calibration, ``{α: m}``
+        self.tde_scores: dict[float, float] | None = None
         self._guard_pending = False
         #: the guard's last report, ``{group: {"host": m, "wrapped": m, "vanished": bool}}``
         self.sensitivity_report: dict | None = None
@@ -256,7 +269,32 @@ class TrajectoryTask(pl.LightningModule):
         self.log_dict(values, prog_bar=False)
         metrics.reset()
 
+    def _calibrates_tde(self) -> bool:
+        model = self.model
+        return (
+            self.tde_calibration
+            and hasattr(model, "calibrate_tde")
+            and getattr(model, "combine", None) == "tde"
+            and getattr(model, "counterfactual", None) is not None
+        )
+
+    def on_validation_epoch_start(self) -> None:
+        if self.trainer.sanity_checking or not self._calibrates_tde():
+            return
+        loaders = self.trainer.val_dataloaders
+        loader = loaders[0] if isinstance(loaders, (list, tuple)) else loaders
+        counts = self.trainer.num_val_batches  # what the loop will score (limit_val_batches, fast_dev_run)
+        limit = counts[0] if isinstance(counts, (list, tuple)) and counts else None
+        view = _OnDevice(loader, self.device, None if limit in (None, float("inf")) else int(limit))
+        scores = self.model.calibrate_tde(view, alphas=self.tde_alphas)
+        if self.trainer.world_size > 1:  # every rank must predict with the same α and reference
+            alpha, reference = self.trainer.strategy.broadcast((self.model.tde_alpha, self.model.reference_context), 0)
+            self.model.tde_alpha, self.model.reference_context = alpha, reference.to(self.device)
+        self.tde_scores = scores
+
     def on_validation_epoch_end(self) -> None:
+        if self.tde_scores is not None and self._calibrates_tde():
+            self.log("val/tde_alpha", float(self.model.tde_alpha))
         self._log_epoch(self.val_metrics)
 
     def on_test_epoch_end(self) -> None:
@@ -279,3 +317,14 @@ class TrajectoryTask(pl.LightningModule):
             "optimizer": optimizer,
             "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer), "interval": "epoch"},
         }
+
+
+class _OnDevice:
+    """A re-iterable view of ``loader`` whose batches are moved to ``device`` (each pass a new
+    iteration of the loader, so nothing is held in memory between passes), at most ``limit`` of them."""
+
+    def __init__(self, loader: Iterable[SceneBatch], device: torch.device, limit: int | None = None) -> None:
+        self.loader, self.device, self.limit = loader, device, limit
+
+    def __iter__(self) -> Iterator[SceneBatch]:
+        return (batch.to(self.device) for batch in itertools.islice(self.loader, self.limit))

@@ -122,3 +122,41 @@ def test_the_guard_changes_nothing_about_training():
     assert a.sensitivity_report is not None and not a.sensitivity_report["map"]["vanished"]
     sa, sb = a.model.state_dict(), b.model.state_dict()
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_tde_alpha_is_chosen_on_validation_in_fit_and_saved_with_the_checkpoint(tmp_path):
+    """A ``combine="tde"`` wrapper trained by the task leaves fit with the α validation prefers
+    (here among candidates that exclude its initial 0, so an uncalibrated model cannot pass), the
+    same α that an independent calibration of the final weights picks, and that α in the checkpoint."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    from causaltraj.plugins import CausalWrapper
+
+    torch.manual_seed(0)
+    model = CausalWrapper(GRUPredictor(num_modes=3, hidden_dim=16), combine="tde")
+    task = TrajectoryTask(model, eval_modes=[1, 3], tde_alphas=(0.5, 1.0))
+    checkpoint = ModelCheckpoint(dirpath=tmp_path, save_last=True)
+    fit = pl.Trainer(
+        accelerator="cpu",
+        logger=False,
+        max_epochs=1,
+        callbacks=[checkpoint],
+        enable_progress_bar=False,
+        enable_model_summary=False,
+    )
+    dm = small_dm()
+    fit.fit(task, datamodule=dm)
+    assert set(task.tde_scores) == {0.5, 1.0} and model.tde_alpha == min(task.tde_scores, key=task.tde_scores.get)
+    assert fit.callback_metrics["val/tde_alpha"] == model.tde_alpha
+    chosen, reference = model.tde_alpha, model.reference_context.clone()
+    assert reference.numel() > 0
+    again = model.calibrate_tde(dm.val_dataloader(), alphas=(0.5, 1.0))
+    assert again == pytest.approx(task.tde_scores) and model.tde_alpha == chosen
+    state = torch.load(tmp_path / "last.ckpt", weights_only=True)["state_dict"]
+    assert float(state["model.tde_alpha_value"]) == chosen
+    assert torch.equal(state["model.reference_context"], reference)
+
+    off = CausalWrapper(GRUPredictor(num_modes=3, hidden_dim=16), combine="tde")
+    task = TrajectoryTask(off, eval_modes=[1, 3], tde_calibration=False)
+    trainer(max_epochs=1).fit(task, datamodule=small_dm())
+    assert task.tde_scores is None and off.tde_alpha == 0.0 and off.reference_context.numel() == 0
