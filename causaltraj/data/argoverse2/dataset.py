@@ -26,15 +26,10 @@ from causaltraj.data.argoverse2.cache import Argoverse2Cache
 from causaltraj.data.argoverse2.options import DT, MAP_FEATURES, OBJECT_TO_AGENT_TYPE, OBJECT_TYPES
 from causaltraj.data.argoverse2.scenario import Argoverse2DataError
 from causaltraj.data.batch import AGENT_FEATURES, TrajectorySample, agent_features_from_positions
+from causaltraj.data.cached_sample import nearest_rows, sample_from_record
 
 ARGOVERSE2_AGENT_FEATURES: tuple[str, ...] = AGENT_FEATURES + ("heading_cos", "heading_sin")
 _AGENT_TYPE = torch.tensor(OBJECT_TO_AGENT_TYPE, dtype=torch.long)
-
-
-def _nearest(xy: torch.Tensor, valid: torch.Tensor, k: int) -> torch.Tensor:
-    """Indices (ascending) of the ``k`` rows of ``xy`` (N × T × 2) whose valid points come closest to the origin."""
-    dist = xy.norm(dim=-1).masked_fill(~valid, float("inf")).amin(-1)
-    return dist.topk(k, largest=False).indices.sort().values
 
 
 class Argoverse2Dataset(Dataset):
@@ -105,28 +100,7 @@ class Argoverse2Dataset(Dataset):
         types = _AGENT_TYPE[torch.from_numpy(rec["agents_type"]).long()]
         rows = torch.arange(1, len(types))
         if self.max_neighbours is not None and len(rows) > self.max_neighbours:
-            rows = rows[_nearest(xy[1:], mask[1:], self.max_neighbours)]
-        points, pmask = torch.from_numpy(rec["map_points"]), torch.from_numpy(rec["map_mask"])
-        if self.max_polylines is not None and len(points) > self.max_polylines:
-            keep = _nearest(points[..., :2], pmask, self.max_polylines)
-            points, pmask = points[keep], pmask[keep]
-        future = future_mask = None
-        if self.with_future:
-            future, future_mask = torch.from_numpy(rec["future"]), torch.from_numpy(rec["future_mask"])
-        return TrajectorySample(
-            target_history=feats[0],
-            target_history_mask=mask[0],
-            neighbour_history=feats[rows],
-            neighbour_history_mask=mask[rows],
-            neighbour_type=types[rows],
-            origin=torch.from_numpy(rec["origin"]).double(),
-            heading=torch.from_numpy(rec["heading"]).float()[0],
-            sample_id=str(rec["token"]),
-            map_polylines=points,
-            map_polylines_mask=pmask,
-            bev=torch.from_numpy(rec["bev"]).float() / 255.0 if self.with_bev else None,
-            future=future,
-            future_mask=future_mask,
-            agent_type=int(types[0]),
-            domain=int(rec["city"][0]),
+            rows = rows[nearest_rows(xy[1:], mask[1:], self.max_neighbours)]
+        return sample_from_record(
+            rec, feats, mask, types, rows, int(rec["city"][0]), self.max_polylines, self.with_future, self.with_bev
         )

@@ -46,6 +46,7 @@ from lightning.pytorch.utilities import rank_zero_info
 from torch.utils.data import Dataset
 
 from causaltraj.data.batch import AGENT_FEATURES, TrajectorySample, agent_features_from_positions
+from causaltraj.data.cached_sample import sample_from_record
 from causaltraj.data.datamodule import Split, TrajectoryDataModule
 from causaltraj.data.nuscenes.cache import CacheReader, build_cache, cache_path
 from causaltraj.data.nuscenes.extract import (
@@ -153,31 +154,8 @@ class NuScenesDataset(Dataset):
         if self.max_neighbours is not None and len(rows) > self.max_neighbours:
             dist = xy[1:, -1].norm(dim=-1).masked_fill(~mask[1:, -1], float("inf"))
             rows = rows[dist.topk(self.max_neighbours, largest=False).indices.sort().values]
-        future = future_mask = None
-        if self.with_future:
-            future, future_mask = torch.from_numpy(rec["future"]), torch.from_numpy(rec["future_mask"])
-        bev = torch.from_numpy(rec["bev"]).float() / 255.0 if self.with_bev else None
-        points, pmask = torch.from_numpy(rec["map_points"]), torch.from_numpy(rec["map_mask"])
-        if self.max_polylines is not None and len(points) > self.max_polylines:
-            dist = points[..., :2].norm(dim=-1).masked_fill(~pmask, float("inf")).min(-1).values
-            keep = dist.topk(self.max_polylines, largest=False).indices.sort().values
-            points, pmask = points[keep], pmask[keep]
-        return TrajectorySample(
-            target_history=feats[0],
-            target_history_mask=mask[0],
-            neighbour_history=feats[rows],
-            neighbour_history_mask=mask[rows],
-            neighbour_type=types[rows],
-            origin=torch.from_numpy(rec["origin"]).double(),
-            heading=torch.from_numpy(rec["heading"]).float()[0],
-            sample_id=str(rec["token"]),
-            map_polylines=points,
-            map_polylines_mask=pmask,
-            bev=bev,
-            future=future,
-            future_mask=future_mask,
-            agent_type=int(types[0]),
-            domain=int(rec["region"][0]),
+        return sample_from_record(
+            rec, feats, mask, types, rows, int(rec["region"][0]), self.max_polylines, self.with_future, self.with_bev
         )
 
 
