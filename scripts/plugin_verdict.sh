@@ -40,6 +40,9 @@ if [[ $PART == gru || $PART == all ]]; then
   causaltraj testbed report --out "$OUT"
 fi
 if [[ $PART == hosts || $PART == all ]]; then
+  # first the question the native host exists for (strata that replace the map tokens while its BEV
+  # keeps the observed map), then the rest of the screening set
+  run_pairs causaltraj "${PAIRS[*]}" erm backdoor_strata map_blind
   run_pairs causaltraj "${PAIRS[*]}" "${HOST_METHODS[@]}" map_blind
   causaltraj testbed report --out "$OUT" --host causaltraj
   # PGP and CS-LSTM side by side, one core each (a backdoor method is skipped for CS-LSTM: no map tokens)
