@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Literal
 
 import torch
@@ -368,7 +368,8 @@ class CausalWrapper(nn.Module):
         """Choose α of ``tde`` on held-out data; sets ``tde_alpha`` and the reference Ȳ_c.
 
         Two passes over ``batches`` (each with a future; a re-iterable such as a DataLoader is read
-        twice, a one-shot iterator is stored first): the first averages the counterfactual
+        twice — so it must yield the same batches each time: no shuffling, no random augmentation —
+        and a one-shot iterator is stored first): the first averages the counterfactual
         context over every sample (Ȳ_c), the second scores every α in one go — the factual and
         counterfactual passes are computed once per batch and the candidates are a broadcast axis
         (Y(α) = Y_f − α·E). The score is minADE_k over the ``k`` most likely modes of Y(α) (``k`` = all
@@ -379,12 +380,14 @@ class CausalWrapper(nn.Module):
         """
         if self.combine != "tde" or self.counterfactual is None:
             raise ValueError(f"calibrate_tde needs combine='tde' and a counterfactual (combine={self.combine!r})")
-        if iter(batches) is batches:  # a one-shot iterator: the two passes need it stored
+        if isinstance(batches, Iterator):  # one-shot: the two passes need it stored
             batches = list(batches)
         was_training = self.training
         self.eval()
         try:
-            with torch.random.fork_rng(devices=[]):
+            # the strata are seeded per batch (torch.manual_seed also reseeds CUDA): restore both
+            device = next(self.parameters(), torch.empty(0)).device
+            with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
                 scores = self._score_alphas(batches, torch.tensor(list(alphas), dtype=torch.float32), k, seed)
         finally:
             self.train(was_training)
@@ -403,7 +406,8 @@ class CausalWrapper(nn.Module):
             count += cf.shape[0]
         if total is None:
             raise ValueError("calibrate_tde got no batches")
-        self.reference_context = total / count
+        with torch.inference_mode(False):  # a normal tensor even when called inside a validation loop
+            self.reference_context = (total / count).clone()
         a = len(alphas)
         sums, n = torch.zeros(a, dtype=torch.float64), 0
         for i, batch in enumerate(batches):

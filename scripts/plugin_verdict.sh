@@ -15,6 +15,13 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PART=${1:-all}
 OUT=${2:-runs/testbed}
+if [[ $PART != gru && $PART != hosts && $PART != all ]]; then
+  echo "usage: $0 [gru|hosts|all] [OUT] (got part '$PART')" >&2
+  exit 2
+fi
+# background runs end with the script, however it ends (an error, Ctrl-C): a rerun never finds a
+# half-finished twin still training the same cell
+trap 'kill $(jobs -p) 2>/dev/null || true' EXIT INT TERM
 export OMP_NUM_THREADS=1
 export CAUSALTRAJ_COMMIT=${CAUSALTRAJ_COMMIT:-$(git rev-parse HEAD 2>/dev/null || echo unknown)}
 SEEDS=(0 1 2 3 4)

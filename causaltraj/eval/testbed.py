@@ -450,6 +450,9 @@ def train(pair: str, method_name: str, size: TestbedSize, seed: int, host: str =
             loss=loss,
             eval_modes=[1, size.num_modes],
             group_objective=objective,
+            # α is chosen once, after training (below), as in every run before the task learnt to
+            # calibrate at each validation epoch
+            tde_calibration=False,
             optimizer=lambda p: torch.optim.AdamW(p, lr=size.lr, weight_decay=1e-4),
             lr_scheduler=lambda o: torch.optim.lr_scheduler.CosineAnnealingLR(o, epochs),
         )
@@ -804,7 +807,7 @@ def tde_alpha_curves(
     Each run's curve is stored as ``tde_alpha.json`` beside its ``result.json`` (a rerun reads it);
     returns a markdown table per pair and writes it to ``OUT/tde_alpha.md``."""
     from causaltraj.eval.tables import atomic_write_text, markdown_table
-    from causaltraj.io import load_checked
+    from causaltraj.io import file_checksum, load_checked
 
     root = host_dir(out, host)
     sections = []
@@ -815,9 +818,16 @@ def tde_alpha_curves(
             for path in sorted((root / pair / method).glob("seed_*/result.json")):
                 cache = path.with_name("tde_alpha.json")
                 record = json.loads(path.read_text())
-                if cache.exists() and json.loads(cache.read_text()).get("alphas") == [float(a) for a in alphas]:
-                    curves.append(json.loads(cache.read_text()))
-                    continue
+                weights = file_checksum(path.with_name("model.pt"))  # a rerun cell invalidates its curve
+                if cache.exists():
+                    stored = json.loads(cache.read_text())
+                    # curves written before they recorded the weights: valid if newer than the weights
+                    same = stored.get("weights") == weights or (
+                        "weights" not in stored and cache.stat().st_mtime >= path.with_name("model.pt").stat().st_mtime
+                    )
+                    if stored.get("alphas") == [float(a) for a in alphas] and same:
+                        curves.append(stored)
+                        continue
                 size = TestbedSize(**record["size"])
                 model = build_model(METHODS[method], size, record.get("predictor", host))
                 model.load_state_dict(load_checked(path.with_name("model.pt")))
@@ -827,6 +837,7 @@ def tde_alpha_curves(
                     t = evaluate(model, pair, METHODS[method], size, record["seed"], record.get("predictor", host))
                     scores.append({c: _metric({"test": t}, c, f"minADE_{size.num_modes}") for c in CSV_COLUMNS})
                 curve = {
+                    "weights": weights,
                     "alphas": [float(a) for a in alphas],
                     "chosen": record["fit"].get("tde_alpha"),
                     "at_chosen": {c: _metric(record, c, f"minADE_{size.num_modes}") for c in CSV_COLUMNS},
@@ -859,10 +870,10 @@ def tde_alpha_curves(
                     [
                         f"### {pair}: test-domain minADE / effect error at each α (m)",
                         "",
-                        "Last column: the best α per seed *on the test domain* minus the α validation chose "
-                        "(how much an oracle choice of α would gain; seeds where it gains anything).",
+                        "Last column: the metric at the best α per seed *on the test domain* minus the metric at "
+                        "the α validation chose (what an oracle choice of α would gain; seeds where it gains).",
                         "",
-                        markdown_table([*head, "oracle α − chosen α"], rows),
+                        markdown_table([*head, "at test-best α − at chosen α"], rows),
                         "",
                     ]
                 )

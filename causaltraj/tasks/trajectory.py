@@ -15,6 +15,7 @@ import torch
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from lightning.pytorch.utilities import rank_zero_warn
 from torch import Tensor, nn
+from torch.utils.data import DataLoader
 from torchmetrics import Metric, MetricCollection
 
 from causaltraj.data.batch import Prediction, SceneBatch
@@ -285,16 +286,20 @@ class TrajectoryTask(pl.LightningModule):
         loader = loaders[0] if isinstance(loaders, (list, tuple)) else loaders
         counts = self.trainer.num_val_batches  # what the loop will score (limit_val_batches, fast_dev_run)
         limit = counts[0] if isinstance(counts, (list, tuple)) and counts else None
-        view = _OnDevice(loader, self.device, None if limit in (None, float("inf")) else int(limit))
+        view = _OnDevice(
+            _calibration_loader(loader), self.device, None if limit in (None, float("inf")) else int(limit)
+        )
         scores = self.model.calibrate_tde(view, alphas=self.tde_alphas)
         if self.trainer.world_size > 1:  # every rank must predict with the same α and reference
-            alpha, reference = self.trainer.strategy.broadcast((self.model.tde_alpha, self.model.reference_context), 0)
+            alpha, reference, scores = self.trainer.strategy.broadcast(
+                (self.model.tde_alpha, self.model.reference_context.cpu(), scores), 0
+            )
             self.model.tde_alpha, self.model.reference_context = alpha, reference.to(self.device)
         self.tde_scores = scores
 
     def on_validation_epoch_end(self) -> None:
         if self.tde_scores is not None and self._calibrates_tde():
-            self.log("val/tde_alpha", float(self.model.tde_alpha))
+            self.log("val/tde_alpha", float(self.model.tde_alpha), sync_dist=True)
         self._log_epoch(self.val_metrics)
 
     def on_test_epoch_end(self) -> None:
@@ -319,12 +324,25 @@ class TrajectoryTask(pl.LightningModule):
         }
 
 
+def _calibration_loader(loader: Iterable[SceneBatch]) -> Iterable[SceneBatch]:
+    """A loader of the same batches as ``loader`` (same dataset, batch sampler — under DDP this rank's
+    shard — and collate function) that shares no iterator with it: the validation loop has already
+    started iterating ``loader`` when its epoch-start hook runs, and with persistent workers a second
+    ``iter(loader)`` would reset the loop's own iterator. In-process (no workers)."""
+    if not isinstance(loader, DataLoader) or loader.batch_sampler is None:
+        return loader
+    return DataLoader(loader.dataset, batch_sampler=loader.batch_sampler, collate_fn=loader.collate_fn, num_workers=0)
+
+
 class _OnDevice:
     """A re-iterable view of ``loader`` whose batches are moved to ``device`` (each pass a new
-    iteration of the loader, so nothing is held in memory between passes), at most ``limit`` of them."""
+    iteration of the loader, so nothing is held in memory between passes), at most ``limit`` of them.
+    Batches are moved with ``SceneBatch.to``: the task's ``on_before/after_batch_transfer`` hooks and a
+    precision plugin's input conversion are not applied."""
 
     def __init__(self, loader: Iterable[SceneBatch], device: torch.device, limit: int | None = None) -> None:
         self.loader, self.device, self.limit = loader, device, limit
 
     def __iter__(self) -> Iterator[SceneBatch]:
-        return (batch.to(self.device) for batch in itertools.islice(self.loader, self.limit))
+        for batch in itertools.islice(self.loader, self.limit):
+            yield batch.to(self.device)

@@ -237,3 +237,21 @@ def test_tde_alpha_curves_score_the_saved_weights_at_every_alpha(tmp_path):
     stamp = (out / "map_confounded/tde/seed_0/tde_alpha.json").stat().st_mtime_ns
     testbed.tde_alpha_curves(out)
     assert (out / "map_confounded/tde/seed_0/tde_alpha.json").stat().st_mtime_ns == stamp
+
+
+def test_a_stale_tde_alpha_curve_is_recomputed_when_the_weights_change(tmp_path):
+    out = tmp_path / "tb"
+    assert main(["run", "--pair", "map_confounded", "--methods", "tde", "--seeds", "0", "--out", str(out), *TINY]) == 0
+    testbed.tde_alpha_curves(out, alphas=(0.0, 1.0))
+    cache = out / "map_confounded/tde/seed_0/tde_alpha.json"
+    curve = json.loads(cache.read_text())
+    curve["scores"][1]["overall"] = -1.0  # a value no model can give
+    cache.write_text(json.dumps(curve))
+    assert "-1.000" in testbed.tde_alpha_curves(out, alphas=(0.0, 1.0))  # same weights: the stored curve
+    weights = out / "map_confounded/tde/seed_0/model.pt"
+    weights.write_bytes(weights.read_bytes() + b"")  # rewritten, same bytes: still valid
+    model = testbed.build_model(testbed.METHODS["tde"], TestbedSize(hidden_dim=8))
+    from causaltraj.io import save_checked
+
+    save_checked(model.state_dict(), weights)  # other weights, as a rerun of the cell leaves
+    assert "-1.000" not in testbed.tde_alpha_curves(out, alphas=(0.0, 1.0))

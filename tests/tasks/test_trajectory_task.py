@@ -156,6 +156,19 @@ def test_tde_alpha_is_chosen_on_validation_in_fit_and_saved_with_the_checkpoint(
     assert float(state["model.tde_alpha_value"]) == chosen
     assert torch.equal(state["model.reference_context"], reference)
 
+    # with worker processes (persistent, so a second iter() of the loop's loader would reset the loop's
+    # iterator) the validation loop still scores every batch
+    seen = []
+
+    class CountBatches(pl.Callback):
+        def on_validation_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0):
+            if not trainer.sanity_checking:
+                seen.append(batch_idx)
+
+    task = TrajectoryTask(model, eval_modes=[1, 3], tde_alphas=(0.5, 1.0))
+    trainer(max_epochs=1, callbacks=[CountBatches()]).fit(task, datamodule=small_dm(num_workers=1))
+    assert seen == [0, 1]  # 32 validation scenes in batches of 16
+
     off = CausalWrapper(GRUPredictor(num_modes=3, hidden_dim=16), combine="tde")
     task = TrajectoryTask(off, eval_modes=[1, 3], tde_calibration=False)
     trainer(max_epochs=1).fit(task, datamodule=small_dm())
