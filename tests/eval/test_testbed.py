@@ -249,7 +249,8 @@ def test_a_stale_tde_alpha_curve_is_recomputed_when_the_weights_change(tmp_path)
     cache.write_text(json.dumps(curve))
     assert "-1.000" in testbed.tde_alpha_curves(out, alphas=(0.0, 1.0))  # same weights: the stored curve
     weights = out / "map_confounded/tde/seed_0/model.pt"
-    weights.write_bytes(weights.read_bytes() + b"")  # rewritten, same bytes: still valid
+    weights.write_bytes(weights.read_bytes())  # rewritten (newer than the curve), same bytes: still valid
+    assert "-1.000" in testbed.tde_alpha_curves(out, alphas=(0.0, 1.0))
     model = testbed.build_model(testbed.METHODS["tde"], TestbedSize(hidden_dim=8))
     from causaltraj.io import save_checked
 
