@@ -395,6 +395,18 @@ class CausalWrapper(nn.Module):
         self.tde_alpha = float(alphas[best])
         return {float(x): v for x, v in zip(alphas, scores)}
 
+    @torch.no_grad()
+    def tde_predictions(self, batch: SceneBatch, alphas: Tensor) -> Prediction:
+        """Y(α) = Y_f − α·(Y_c − Ȳ_ref) of ``combine="tde"`` for ``A`` candidate α at once: ``A·B``
+        rows, α-major, from one factual and one counterfactual pass (the reference Ȳ_c is the one
+        :meth:`calibrate_tde` stored). Row block j is what ``forward`` predicts with
+        ``tde_alpha = alphas[j]``, computed through the subtraction even at α = 0 (there ``forward``
+        returns the host's own prediction: the same numbers for a deterministic decoder)."""
+        if self.combine != "tde" or self.counterfactual is None:
+            raise ValueError(f"tde_predictions needs combine='tde' and a counterfactual (combine={self.combine!r})")
+        factual, counterfactual, _ = self.contexts(batch)
+        return self._remove_effect(factual, counterfactual, batch, alphas.to(factual.device))
+
     def _score_alphas(self, batches: Iterable[SceneBatch], alphas: Tensor, k: int | None, seed: int) -> list[float]:
         from causaltraj.metrics.functional import ade_per_mode, top_k_modes
 
@@ -414,8 +426,7 @@ class CausalWrapper(nn.Module):
             if batch.future is None:
                 raise ValueError("calibrate_tde needs batches with a ground-truth future")
             torch.manual_seed(seed + i)
-            f, cf, _ = self.contexts(batch)
-            pred = self._remove_effect(f, cf, batch, alphas.to(f.device))  # A·B rows, α-major
+            pred = self.tde_predictions(batch, alphas)  # A·B rows, α-major
             kk = pred.trajectories.shape[1] if k is None else min(k, pred.trajectories.shape[1])
             top = top_k_modes(pred.trajectories, pred.probs, kk)
             fut, mask = batch.future.repeat(a, 1, 1), batch.future_mask.repeat(a, 1)

@@ -9,24 +9,10 @@ import pytest
 import torch
 
 from causaltraj.cli import main
+from tests.quick_fit import quick_fit_args
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-QUICK = [
-    "--trainer.max_epochs",
-    "1",
-    "--trainer.limit_train_batches",
-    "2",
-    "--trainer.limit_val_batches",
-    "1",
-    "--trainer.enable_progress_bar",
-    "false",
-    "--data.num_train",
-    "64",
-    "--data.num_val",
-    "32",
-    "--data.num_test",
-    "32",
-]
+QUICK = quick_fit_args(64, 32, 32, train_batches=2, val_batches=1)
 
 
 def _block(language: str, containing: str) -> str:

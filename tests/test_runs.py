@@ -13,25 +13,11 @@ import yaml
 
 from causaltraj import runs
 from causaltraj.cli import main
+from tests.quick_fit import quick_fit_args
 from tests.reliability.cli_runs import command, env
 
 CONFIG = str(Path(__file__).resolve().parents[1] / "configs" / "synthetic" / "gru.yaml")
-QUICK = [
-    "--trainer.max_epochs",
-    "1",
-    "--trainer.limit_train_batches",
-    "2",
-    "--trainer.limit_val_batches",
-    "1",
-    "--trainer.enable_progress_bar",
-    "false",
-    "--data.num_train",
-    "96",
-    "--data.num_val",
-    "48",
-    "--data.num_test",
-    "48",
-]
+QUICK = quick_fit_args(96, 48, 48, train_batches=2, val_batches=1)
 BASE = Path("runs") / "synthetic" / "gru"
 CRASH = """
 import lightning.pytorch as pl

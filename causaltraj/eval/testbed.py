@@ -31,9 +31,10 @@ import json
 import os
 import platform
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -305,21 +306,45 @@ def group_frequencies(dataset: SyntheticTrajectoryDataset) -> list[float]:
 # ------------------------------------------------------------------------------------------------
 
 
+#: predictions of one or more model variants on some scenes: ``scenes -> [(trajectories, probs), …]``
+#: (``S × K × T_f × 2`` and ``S × K`` each), one entry per variant
+VariantPredictor = Callable[[Any], list[tuple[Tensor, Tensor]]]
+
+
 @torch.no_grad()
 def predict(model: nn.Module, scenes, seed: int, batch_size: int = 500) -> tuple[Tensor, Tensor]:
     """Trajectories ``S × K × T_f × 2`` and mode probabilities ``S × K`` of ``model`` on ``scenes``."""
+    return predict_batched(lambda batch: [model(batch)], model, scenes, seed, batch_size)[0]
+
+
+@torch.no_grad()
+def predict_tde_alphas(
+    wrapper: nn.Module, scenes, seed: int, alphas: Sequence[float], batch_size: int = 500
+) -> list[tuple[Tensor, Tensor]]:
+    """A ``combine="tde"`` wrapper's predictions at every α, one factual and one counterfactual pass
+    per batch (:meth:`causaltraj.CausalWrapper.tde_predictions`): one (trajectories, probs) per α."""
+    a = torch.tensor([float(x) for x in alphas])
+
+    def variants(batch) -> list:
+        pred = wrapper.tde_predictions(batch, a)
+        return list(zip(pred.trajectories.chunk(len(a)), pred.probs.chunk(len(a))))
+
+    return predict_batched(variants, wrapper, scenes, seed, batch_size)
+
+
+def predict_batched(forward: Callable, model: nn.Module, scenes, seed: int, batch_size: int) -> list:
+    """``forward(batch)`` → a list of predictions (or of (trajectories, probs) pairs), one per
+    variant, over ``scenes`` in batches of ``batch_size``; concatenated per variant."""
     from causaltraj.data.batch import collate_samples
 
     dataset = SyntheticTrajectoryDataset(scenes, "testbed")
     model.eval()
     torch.manual_seed(seed)  # the wrapper's strata are random: the same draws for every evaluation
-    trajs, probs = [], []
+    parts: list[list[tuple[Tensor, Tensor]]] = []
     for start in range(0, len(dataset), batch_size):
         batch = collate_samples([dataset[i] for i in range(start, min(start + batch_size, len(dataset)))])
-        pred = model(batch)
-        trajs.append(pred.trajectories)
-        probs.append(pred.probs)
-    return torch.cat(trajs), torch.cat(probs)
+        parts.append([p if isinstance(p, tuple) else (p.trajectories, p.probs) for p in forward(batch)])
+    return [(torch.cat([b[v][0] for b in parts]), torch.cat([b[v][1] for b in parts])) for v in range(len(parts[0]))]
 
 
 def expected_trajectory(traj: Tensor, probs: Tensor) -> Tensor:
@@ -341,47 +366,60 @@ def displacement_errors(traj: Tensor, probs: Tensor, future: Tensor, k: int) -> 
 
 
 def effect_error(
-    model: nn.Module,
+    predict_variants: VariantPredictor,
     pair: str,
     seed: int,
     n: int,
     config: SyntheticConfig,
     on: Intervention,
     off: Intervention,
-    eval_seed: int,
-) -> dict[str, float]:
-    """Mean over scenes with a crosswalk of the step-averaged distance between the predicted and the
-    true effect of switching from ``off`` to ``on`` (m), and the mean size of each effect (m)."""
+) -> list[dict[str, float]]:
+    """Per variant: the mean over scenes with a crosswalk of the step-averaged distance between the
+    predicted and the true effect of switching from ``off`` to ``on`` (m), and the mean size of each
+    effect (m). The intervened scenes are simulated once for every variant."""
     test_domain = DOMAIN_PAIRS[pair][1]
     seed_test = SyntheticDataModule(seed=seed, train_domain=test_domain).split_seed(test_domain, "test")
     a = generate_scenes(n, test_domain, seed=seed_test, config=config, intervention=on)
     b = generate_scenes(n, test_domain, seed=seed_test, config=config, intervention=off)
     true = torch.from_numpy(a.future - b.future)
-    pred = expected_trajectory(*predict(model, a, eval_seed)) - expected_trajectory(*predict(model, b, eval_seed))
     keep = torch.from_numpy(a.truth["crosswalk"])
-    err = (pred - true).norm(dim=-1).mean(-1)[keep]
-    return {
-        "error": float(err.mean()),
-        "true": float(true.norm(dim=-1).mean(-1)[keep].mean()),
-        "predicted": float(pred.norm(dim=-1).mean(-1)[keep].mean()),
-        "scenes": int(keep.sum()),
-    }
+    out = []
+    for pa, pb in zip(predict_variants(a), predict_variants(b)):
+        pred = expected_trajectory(*pa) - expected_trajectory(*pb)
+        err = (pred - true).norm(dim=-1).mean(-1)[keep]
+        out.append(
+            {
+                "error": float(err.mean()),
+                "true": float(true.norm(dim=-1).mean(-1)[keep].mean()),
+                "predicted": float(pred.norm(dim=-1).mean(-1)[keep].mean()),
+                "scenes": int(keep.sum()),
+            }
+        )
+    return out
 
 
 def evaluate(model: nn.Module, pair: str, method: Method, size: TestbedSize, seed: int, host: str = "gru") -> dict:
     """Everything a testbed run reports (see the module docstring)."""
+    return evaluate_variants(model, lambda scenes: [predict(model, scenes, seed)], pair, method, size, seed, host)[0]
+
+
+def evaluate_variants(
+    model: nn.Module,
+    predict_variants: VariantPredictor,
+    pair: str,
+    method: Method,
+    size: TestbedSize,
+    seed: int,
+    host: str = "gru",
+) -> list[dict]:
+    """:func:`evaluate` for several variants of one model at once (e.g. a TDE wrapper at every α,
+    :func:`predict_tde_alphas`): the test scenes and their intervened twins are simulated once."""
     dm = datamodule(pair, method, size, seed, host)
     test_domain = DOMAIN_PAIRS[pair][1]
     config = dm.config
     scenes = generate_scenes(size.num_test, test_domain, seed=dm.split_seed(test_domain, "test"), config=config)
-    traj, probs = predict(model, scenes, seed)
-    errors = displacement_errors(traj, probs, torch.from_numpy(scenes.future), size.num_modes)
+    future = torch.from_numpy(scenes.future)
     groups = torch.from_numpy(scene_groups(scenes))
-    out: dict = {"overall": {k: float(v.mean()) for k, v in errors.items()}, "groups": {}}
-    for g, name in enumerate(GROUP_NAMES):
-        sel = groups == g
-        if bool(sel.any()):
-            out["groups"][name] = {"count": int(sel.sum()), **{k: float(v[sel].mean()) for k, v in errors.items()}}
     effects = {
         "do(A)": (Intervention(spurious=True), Intervention(spurious=False)),
         "do(C)": (
@@ -391,13 +429,24 @@ def evaluate(model: nn.Module, pair: str, method: Method, size: TestbedSize, see
     }
     if DOMAINS[test_domain].spurious is None:
         effects.pop("do(A)")
-    out["effects"] = {
-        name: effect_error(model, pair, seed, size.num_test, config, on, off, seed)
+    effect_errors = {
+        name: effect_error(predict_variants, pair, seed, size.num_test, config, on, off)
         for name, (on, off) in effects.items()
     }
-    if getattr(model, "backdoor", None) is not None:
-        out["strata"] = strata_diagnostics(model, scenes, seed)
-    return out
+    strata = strata_diagnostics(model, scenes, seed) if getattr(model, "backdoor", None) is not None else None
+    records = []
+    for v, (traj, probs) in enumerate(predict_variants(scenes)):
+        errors = displacement_errors(traj, probs, future, size.num_modes)
+        out: dict = {"overall": {k: float(e.mean()) for k, e in errors.items()}, "groups": {}}
+        for g, name in enumerate(GROUP_NAMES):
+            sel = groups == g
+            if bool(sel.any()):
+                out["groups"][name] = {"count": int(sel.sum()), **{k: float(e[sel].mean()) for k, e in errors.items()}}
+        out["effects"] = {name: errs[v] for name, errs in effect_errors.items()}
+        if strata is not None:
+            out["strata"] = strata
+        records.append(out)
+    return records
 
 
 #: test scenes the strata diagnostics use (the linear probes fit on half of them)
@@ -689,12 +738,26 @@ def report(out: Path, doc: Path | None = None, metrics: Sequence[str] = ("minADE
             )
         )
     sections.append(_summary(by, metrics[0]))
+    sections.append(_compute_line(records))
     write_csv(out / "testbed.csv", ["pair", "metric", "method", "seed", *CSV_COLUMNS, "fit_seconds"], csv_rows)
     text = "\n".join(sections)
     atomic_write_text(out / "testbed.md", text)
     if doc is not None:
         atomic_write_text(doc, splice(doc.read_text() if doc.exists() else "", text))
     return text
+
+
+def _compute_line(records: Sequence[dict]) -> str:
+    """The training time the tables cost: runs, total and range of ``fit_seconds`` (training plus,
+    for TDE, calibration; not the evaluation), and the commits the runs recorded."""
+    seconds = [float(r["fit"]["fit_seconds"]) for r in records]
+    total = int(round(sum(seconds)))
+    commits = sorted({str(r["commit"])[:7] if r.get("commit") else "unrecorded" for r in records})
+    return (
+        f"Compute: {len(records)} runs, {total // 3600} h {total % 3600 // 60:02d} min of fit time in all "
+        f"({min(seconds):.0f}–{max(seconds):.0f} s per run; `fit_seconds` of each run in testbed.csv); "
+        f"commits {', '.join(commits)}.\n"
+    )
 
 
 #: (method, its control, what the paired difference asks): a difference near 0 says the part that
@@ -831,11 +894,17 @@ def tde_alpha_curves(
                 size = TestbedSize(**record["size"])
                 model = build_model(METHODS[method], size, record.get("predictor", host))
                 model.load_state_dict(load_checked(path.with_name("model.pt")))
-                scores = []
-                for a in alphas:
-                    model.tde_alpha = float(a)
-                    t = evaluate(model, pair, METHODS[method], size, record["seed"], record.get("predictor", host))
-                    scores.append({c: _metric({"test": t}, c, f"minADE_{size.num_modes}") for c in CSV_COLUMNS})
+                seed = record["seed"]
+                tests = evaluate_variants(
+                    model,
+                    lambda scenes, model=model, seed=seed: predict_tde_alphas(model, scenes, seed, alphas),
+                    pair,
+                    METHODS[method],
+                    size,
+                    seed,
+                    record.get("predictor", host),
+                )
+                scores = [{c: _metric({"test": t}, c, f"minADE_{size.num_modes}") for c in CSV_COLUMNS} for t in tests]
                 curve = {
                     "weights": weights,
                     "alphas": [float(a) for a in alphas],

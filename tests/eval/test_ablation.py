@@ -12,17 +12,11 @@ from causaltraj.cli import main
 from causaltraj.data.synthetic_datamodule import SyntheticDataModule
 from causaltraj.metrics.functional import min_ade
 from causaltraj.tasks.trajectory import TrajectoryTask
+from tests.quick_fit import quick_fit_args
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
 SIZES = {"num_train": 32, "num_val": 16, "num_test": 24, "batch_size": 8}
-TINY = [
-    "--",
-    *[a for k, v in SIZES.items() for a in (f"--data.{k}", str(v))],
-    "--trainer.limit_train_batches",
-    "2",
-    "--trainer.enable_progress_bar",
-    "false",
-]
+TINY = ["--", *quick_fit_args(**SIZES, train_batches=2, epochs=None)]
 
 
 def test_ablation_rows_are_the_variants_and_match_their_checkpoints(tmp_path, monkeypatch):

@@ -2,21 +2,10 @@ import csv
 from pathlib import Path
 
 from causaltraj.cli import main
+from tests.quick_fit import quick_fit_args
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
-TINY = [
-    "--",
-    "--data.num_train",
-    "64",
-    "--data.num_val",
-    "32",
-    "--data.num_test",
-    "32",
-    "--trainer.limit_train_batches",
-    "2",
-    "--trainer.enable_progress_bar",
-    "false",
-]
+TINY = ["--", *quick_fit_args(64, 32, 32, train_batches=2, epochs=None)]
 
 
 def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, monkeypatch):

@@ -25,24 +25,12 @@ from causaltraj.experiment import (
     record_path,
     run_conditions,
 )
+from tests.quick_fit import quick_fit_args
 
 ROOT = Path(__file__).resolve().parents[2]
 GRU = str(ROOT / "configs" / "synthetic" / "gru.yaml")
 TINY = [
-    "--data.num_train",
-    "48",
-    "--data.num_val",
-    "16",
-    "--data.num_test",
-    "16",
-    "--data.batch_size",
-    "16",
-    "--trainer.max_epochs",
-    "1",
-    "--trainer.limit_train_batches",
-    "2",
-    "--trainer.enable_progress_bar",
-    "false",
+    *quick_fit_args(48, 16, 16, batch_size=16, train_batches=2),
     "--model.init_args.model.init_args.hidden_dim",
     "16",
 ]

@@ -16,17 +16,11 @@ from causaltraj.eval.domain_statistics import ks_table
 from causaltraj.eval.generalisation import domain_behaviour
 from causaltraj.metrics.functional import min_ade
 from causaltraj.tasks.trajectory import TrajectoryTask
+from tests.quick_fit import quick_fit_args
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
 SIZES = {"num_train": 64, "num_val": 32, "num_test": 48, "batch_size": 16}
-TINY = [
-    "--",
-    *[a for k, v in SIZES.items() for a in (f"--data.{k}", str(v))],
-    "--trainer.limit_train_batches",
-    "2",
-    "--trainer.enable_progress_bar",
-    "false",
-]
+TINY = ["--", *quick_fit_args(**SIZES, train_batches=2, epochs=None)]
 
 
 def _direct_min_ade(ckpt: Path, train: str, test_split: str) -> float:

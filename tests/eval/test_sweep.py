@@ -11,20 +11,10 @@ import pytest
 
 from causaltraj.eval.sweep import default_pairs, main, paired_differences, sign_test_p, summarise
 from causaltraj.experiment import RunRecord
+from tests.quick_fit import quick_fit_args
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
-TINY = [
-    "--data.num_train",
-    "48",
-    "--data.num_val",
-    "16",
-    "--data.num_test",
-    "16",
-    "--trainer.max_epochs",
-    "1",
-    "--trainer.limit_train_batches",
-    "2",
-]
+TINY = quick_fit_args(48, 16, 16, train_batches=2, progress_bar=None)
 
 
 def test_sweep_runs_skips_and_summarises(tmp_path):

@@ -208,6 +208,19 @@ def test_summary_and_control_tables_are_per_seed_differences(tmp_path):
     control = "| backdoor_strata − map_blind | strength-1.0 strata: more than deleting the map? | +0.500 (0/2) |"
     assert control in summary
     assert "backdoor_only − backdoor_gaussian" not in summary  # neither was run
+    # 8 runs of 1 s each (the fabricated records' fit_seconds), one commit not recorded
+    assert "Compute: 8 runs, 0 h 00 min of fit time in all (1–1 s per run;" in text
+    assert "commits unrecorded." in text
+
+
+def test_the_compute_line_sums_every_runs_fit_time():
+    from causaltraj.eval.testbed import _compute_line
+
+    runs = ((3000.4, "abcdef123"), (4000.0, None), (31.0, "x"))
+    records = [{"fit": {"fit_seconds": s}, "commit": c} for s, c in runs]
+    line = _compute_line(records)  # 7031 s = 1 h 57 min 11 s
+    assert line.startswith("Compute: 3 runs, 1 h 57 min of fit time in all (31–4000 s per run;")
+    assert "commits abcdef1, unrecorded, x." in line
 
 
 def test_methods_about_the_map_are_skipped_for_a_host_that_reads_none():

@@ -240,6 +240,15 @@ def test_tde_trains_the_factual_model_and_calibration_picks_the_best_alpha(synth
             preds = [model(b) for b in val]
         direct = torch.cat([min_ade(p.trajectories, b.future, b.future_mask, p.probs) for p, b in zip(preds, val)])
         assert abs(direct.mean().item() - score) < 1e-4, alpha
+    # every α at once: row block j is the model run with α_j (α = 0 through the subtraction: Y_f)
+    together = model.tde_predictions(val[0], torch.tensor(list(scores)))
+    for j, alpha in enumerate(scores):
+        model.tde_alpha = alpha
+        with torch.no_grad():
+            alone = model(val[0])
+        rows = slice(j * 16, (j + 1) * 16)
+        assert torch.allclose(together.trajectories[rows], alone.trajectories, atol=1e-5), alpha
+        assert torch.allclose(together.probs[rows], alone.probs, atol=1e-6), alpha
     model.tde_alpha = 0.0
     with torch.no_grad():
         assert torch.equal(model(synthetic_batch).trajectories, host.eval()(synthetic_batch).trajectories)

@@ -19,21 +19,12 @@ from causaltraj.io import (
     load_checkpoint,
     verify_checkpoint,
 )
+from tests.quick_fit import quick_fit_args
 from tests.reliability.cli_runs import CONFIGS
 
 GRU = str(CONFIGS / "gru.yaml")
 SMALL = ["--data.num_train", "32", "--data.num_val", "24", "--data.num_test", "24"]
-QUICK = [
-    "--trainer.max_epochs",
-    "1",
-    "--trainer.limit_train_batches",
-    "1",
-    "--trainer.limit_val_batches",
-    "1",
-    "--trainer.enable_progress_bar",
-    "false",
-    *SMALL,
-]
+QUICK = quick_fit_args(32, 24, 24, val_batches=1)
 
 
 class _Trap:

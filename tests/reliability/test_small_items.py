@@ -20,6 +20,7 @@ from causaltraj.data.datamodule import TrajectoryDataModule
 from causaltraj.data.ethucy import EthUcyDataModule, EthUcyFormatError, read_ethucy_file
 from causaltraj.tasks import TrajectoryTask
 from tests.data.test_batch import make_sample
+from tests.quick_fit import quick_fit_args
 from tests.reliability.cli_runs import CONFIGS
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "data"))
@@ -28,22 +29,7 @@ import ethucy_fixture as ef  # noqa: E402
 import ngsim_fixture as nf  # noqa: E402
 
 GRU = str(CONFIGS / "gru.yaml")
-QUICK = [
-    "--trainer.max_epochs",
-    "1",
-    "--trainer.limit_train_batches",
-    "1",
-    "--trainer.limit_val_batches",
-    "1",
-    "--trainer.enable_progress_bar",
-    "false",
-    "--data.num_train",
-    "32",
-    "--data.num_val",
-    "16",
-    "--data.num_test",
-    "16",
-]
+QUICK = quick_fit_args(32, 16, 16, val_batches=1)
 
 
 class _Crowded(TrajectoryDataModule):
