@@ -52,7 +52,10 @@ class TrajectoryTask(pl.LightningModule):
         misleading name): a warning names them when the task is built.
     miss_threshold: miss-rate tolerance (m), 2 m as nuscenes-devkit.
     optimizer: optimizer factory (``class_path`` + ``init_args`` in configs).
-    lr_scheduler: optional scheduler factory, stepped per epoch.
+    lr_scheduler: optional scheduler factory, stepped per epoch; a ``ReduceLROnPlateau`` steps on
+        ``lr_monitor``.
+    lr_monitor: the logged metric a ``ReduceLROnPlateau`` scheduler watches (lower is better
+        unless the scheduler's ``mode`` says otherwise).
     group_objective: optional module ``(pred, batch) -> B weights`` that reweights the training
         loss per sample (:mod:`causaltraj.tasks.group_objectives`: group reweighting, group
         DRO); validation and test losses stay unweighted.
@@ -80,6 +83,7 @@ class TrajectoryTask(pl.LightningModule):
         miss_threshold: float = 2.0,
         optimizer: OptimizerCallable = default_optimizer,
         lr_scheduler: LRSchedulerCallable | None = None,
+        lr_monitor: str = "val/loss",
         init_weights: str | None = None,
         group_objective: nn.Module | None = None,
         sensitivity_guard: bool = True,
@@ -97,7 +101,7 @@ class TrajectoryTask(pl.LightningModule):
         self.eval_modes = list(eval_modes)
         self.miss_threshold = miss_threshold
         self.optimizer_factory = optimizer
-        self.scheduler_factory = lr_scheduler
+        self.scheduler_factory, self.lr_monitor = lr_scheduler, lr_monitor
         self.loss_fn = loss if loss is not None else self.configure_losses()
         metrics = self.configure_metrics()
         self.val_metrics = metrics.clone(prefix="val/")
@@ -318,10 +322,11 @@ class TrajectoryTask(pl.LightningModule):
         optimizer = self.optimizer_factory(self.parameters())
         if self.scheduler_factory is None:
             return optimizer
-        return {
-            "optimizer": optimizer,
-            "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer), "interval": "epoch"},
-        }
+        scheduler = self.scheduler_factory(optimizer)
+        config = {"scheduler": scheduler, "interval": "epoch"}
+        if isinstance(scheduler, torch.optim.lr_scheduler.ReduceLROnPlateau):
+            config["monitor"] = self.lr_monitor  # Lightning needs to know which logged value to pass
+        return {"optimizer": optimizer, "lr_scheduler": config}
 
 
 def _calibration_loader(loader: Iterable[SceneBatch]) -> Iterable[SceneBatch]:

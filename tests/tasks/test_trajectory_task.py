@@ -173,3 +173,19 @@ def test_tde_alpha_is_chosen_on_validation_in_fit_and_saved_with_the_checkpoint(
     task = TrajectoryTask(off, eval_modes=[1, 3], tde_calibration=False)
     trainer(max_epochs=1).fit(task, datamodule=small_dm())
     assert task.tde_scores is None and off.tde_alpha == 0.0 and off.reference_context.numel() == 0
+
+
+def test_reduce_lr_on_plateau_steps_on_the_monitored_validation_metric():
+    # a rate too small to move the metric by ReduceLROnPlateau's relative threshold (1e-4): every
+    # epoch after the first is a plateau, and with patience 0 each halves the rate
+    task = TrajectoryTask(
+        GRUPredictor(num_modes=1, hidden_dim=8),
+        eval_modes=(1,),
+        optimizer=lambda p: torch.optim.SGD(p, lr=1e-12),
+        lr_scheduler=lambda o: torch.optim.lr_scheduler.ReduceLROnPlateau(o, factor=0.5, patience=0),
+        lr_monitor="val/minADE_1",
+    )
+    fit = trainer(max_epochs=3, limit_train_batches=1, limit_val_batches=1)
+    fit.fit(task, datamodule=small_dm())
+    assert fit.lr_scheduler_configs[0].monitor == "val/minADE_1"
+    assert fit.optimizers[0].param_groups[0]["lr"] == pytest.approx(0.25e-12)
