@@ -10,7 +10,10 @@ Sub-commands (each writes a markdown table and a CSV, atomically, under ``--out`
 * ``efficiency``: the ``causaltraj bench`` figures of several configs in one process — paper Table 6
   (:mod:`causaltraj.eval.efficiency`);
 * ``sensitivity``: how far each model's predictions move when one input group (history, neighbours
-  by type, map and its attributes, BEV) is removed (:mod:`causaltraj.eval.sensitivity`).
+  by type, map and its attributes, BEV) is removed (:mod:`causaltraj.eval.sensitivity`);
+* ``modes``: whether a multimodal model ranks its right mode first — minADE_1 against minADE_K, the
+  top mode's rank, the probability of the best mode, entropy and spread of the modes
+  (:mod:`causaltraj.eval.mode_diagnostics`).
 
 ``causaltraj eval SUBCOMMAND --help`` lists each one's options.
 """
@@ -27,6 +30,7 @@ SUBCOMMANDS: dict[str, str] = {
     "ablation": "causaltraj.eval.ablation",
     "efficiency": "causaltraj.eval.efficiency",
     "sensitivity": "causaltraj.eval.sensitivity",
+    "modes": "causaltraj.eval.mode_diagnostics",
 }
 
 

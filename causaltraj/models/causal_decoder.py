@@ -3,6 +3,13 @@
 The composite token Ỹ = MLP([Q^i, G^i]) is built in the host's fuse step (so that the wrapper can
 average it over strata and subtract its counterfactual twin); this module decodes Y = Ỹ − Ỹ_c with
 a GRU unrolled over the horizon, per mode.
+
+Mode scores read each mode's decoded trajectory beside its composite token. Scored from the token
+alone (the first version), the 20-mode model on ETH/UCY learnt uniform probabilities: its tokens
+differed across modes by a few hundredths (the decoder's GRU and output scale turn that into metres
+of spread), too little for the score MLP, so its most probable mode was among the worst (docs/real_data.md,
+"Why the native model lost"). The trajectory enters detached: the score learns to rank the modes
+and does not pull them towards what is easy to rank.
 """
 
 from __future__ import annotations
@@ -17,7 +24,9 @@ class CausalDecoder(nn.Module):
     """``context`` B × K × D → trajectories B × K × T × 2 (m), scales, mode logits B × K, and
     lateral / longitudinal maneuver logits (B × 3 each) from the mode-pooled context."""
 
-    def __init__(self, dim: int, future_steps: int, output_scale: float = 10.0) -> None:
+    def __init__(
+        self, dim: int, future_steps: int, output_scale: float = 10.0, score_trajectories: bool = True
+    ) -> None:
         super().__init__()
         self.future_steps, self.output_scale = future_steps, output_scale
         self.gru = nn.GRU(dim, dim, batch_first=True)
@@ -25,6 +34,12 @@ class CausalDecoder(nn.Module):
         self.score = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, 1))
         self.lateral = nn.Linear(dim, 3)
         self.longitudinal = nn.Linear(dim, 3)
+        # created last, so that every other weight draws the same initial values as without it
+        self.trajectory_embed = (
+            nn.Sequential(nn.Linear(2 * future_steps, dim), nn.ReLU(), nn.Linear(dim, dim))
+            if score_trajectories
+            else None
+        )
 
     def hidden(self, context: Tensor) -> Tensor:
         """Per-step GRU states ``B × K × T × D`` (the decoder's last nonlinearity)."""
@@ -40,7 +55,10 @@ class CausalDecoder(nn.Module):
         traj = torch.cumsum(step[..., :2], 2) * self.output_scale
         scales = (F.softplus(step[..., 2:]) + 1e-3) * self.output_scale
         pooled = context.amax(1)
-        return traj, scales, self.score(context).squeeze(-1), self.lateral(pooled), self.longitudinal(pooled)
+        score_in = context
+        if self.trajectory_embed is not None:  # positions in output units (10 m), detached: see the module doc
+            score_in = context + self.trajectory_embed((traj.detach() / self.output_scale).flatten(-2))
+        return traj, scales, self.score(score_in).squeeze(-1), self.lateral(pooled), self.longitudinal(pooled)
 
     def forward(self, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         return self.readout(self.hidden(context), context)

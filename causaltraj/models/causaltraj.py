@@ -51,6 +51,7 @@ class CausalTraj(CausalWrapper):
         ``none`` (a raster without the target, e.g. the highway occupancy grid), see
         :class:`CausalTrajHost`.
     progressive_stages: T_rec of the full model.
+    score_trajectories: mode scores read the decoded trajectories too (see CausalDecoder).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -79,6 +80,7 @@ class CausalTraj(CausalWrapper):
         bev_agent_channels: Sequence[int] = (0,),
         bev_resolution: float = 2.0,
         backdoor_loss: Literal["norm", "squared"] = "norm",
+        score_trajectories: bool = True,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -94,6 +96,7 @@ class CausalTraj(CausalWrapper):
             bev_counterfactual=bev_counterfactual,
             bev_agent_channels=bev_agent_channels,
             bev_resolution=bev_resolution,
+            score_trajectories=score_trajectories,
         )
         causal = variant != "D"
         backdoor = (

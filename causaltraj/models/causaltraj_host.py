@@ -43,6 +43,8 @@ class CausalTrajHost(nn.Module):
         ablations only).
     bev_agent_channels: the raster channels drawn from agent positions (synthetic: channel 0).
     bev_resolution: metres per BEV cell (for ``redraw``).
+    score_trajectories: mode scores read each mode's decoded trajectory beside its composite token
+        (:class:`CausalDecoder`); only with several modes (one mode needs no score).
     """
 
     def __init__(
@@ -60,6 +62,7 @@ class CausalTrajHost(nn.Module):
         bev_counterfactual: Literal["redraw", "mask", "none"] = "redraw",
         bev_agent_channels: Sequence[int] = (0,),
         bev_resolution: float = 2.0,
+        score_trajectories: bool = True,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -74,7 +77,7 @@ class CausalTrajHost(nn.Module):
         self.progressive = CrossModalProgressiveFusion(dim, num_modes, progressive_stages, num_heads)
         self.dual_scale = DualScaleFusion(dim) if dual_scale else None
         self.composite = nn.Sequential(nn.Linear(2 * dim if dual_scale else dim, dim), nn.ReLU(), nn.Linear(dim, dim))
-        self.decoder = CausalDecoder(dim, future_steps)
+        self.decoder = CausalDecoder(dim, future_steps, score_trajectories=score_trajectories and num_modes > 1)
 
     def encode_target(self, batch: SceneBatch) -> Tensor:
         """X^h alone (``B × D``): the counterfactual pass re-encodes only the target."""

@@ -8,6 +8,7 @@ from causaltraj.models import (
     BEVEncoder,
     CausalDecoder,
     CausalTraj,
+    CausalTrajHost,
     CrossModalProgressiveFusion,
     DualScaleFusion,
     SpatialEncoder,
@@ -147,3 +148,35 @@ def test_full_model_overfits_a_small_batch(synthetic_dataset):
         out["loss"].backward()
         opt.step()
     assert out["l0"].item() < 0.25 * first
+
+
+def test_mode_scores_tell_apart_modes_whose_tokens_are_alike():
+    # the failure this guards against: composite tokens nearly equal across modes, trajectories
+    # metres apart (the decoder amplifies), and a score that reads only the token ranks at random
+    torch.manual_seed(0)
+    context = torch.randn(3, 1, 16).expand(3, 4, 16)  # the same token for every mode
+    hidden = torch.randn(3, 4, 12, 16, requires_grad=True)  # different decoder states
+    token_only = CausalDecoder(16, 12, score_trajectories=False)
+    with_paths = CausalDecoder(16, 12, score_trajectories=True)
+    with_paths.load_state_dict(
+        {
+            **token_only.state_dict(),
+            **{k: v for k, v in with_paths.state_dict().items() if k.startswith("trajectory_embed")},
+        }
+    )
+    _, _, same, _, _ = token_only.readout(hidden, context)
+    traj, _, logits, _, _ = with_paths.readout(hidden, context)
+    assert torch.allclose(same, same[:, :1].expand_as(same))  # token only: one score for every mode
+    assert (logits.std(1) > 1e-3).all()  # the trajectories separate them
+    # the trajectory enters detached: the score's gradient does not reach the decoder states
+    (grad,) = torch.autograd.grad(logits.sum(), hidden, allow_unused=True)
+    assert grad is None or grad.abs().max() == 0
+    assert traj.requires_grad
+
+
+def test_a_single_mode_host_has_no_trajectory_scorer():
+    # one mode needs no score: the module is not built, so such a host's weights and their
+    # initial values are those of the first version (the causal testbed's native runs pair with it)
+    one, many = CausalTrajHost(num_modes=1), CausalTrajHost(num_modes=6)
+    assert one.decoder.trajectory_embed is None and many.decoder.trajectory_embed is not None
+    assert not any("trajectory_embed" in k for k in one.state_dict())
