@@ -139,6 +139,7 @@ def main(argv: Sequence[str]) -> int:
     text = f"Mode diagnostics on the {args.split} split (m where a length):\n\n" + markdown_table(head, rows) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "modes.md", text)
-    write_csv(args.out / "modes.csv", head, [[n, r["modes"], r["samples"], *[r[c] for c in COLUMNS]] for n, r in results.items()])
+    csv_rows = [[n, r["modes"], r["samples"], *[r[c] for c in COLUMNS]] for n, r in results.items()]
+    write_csv(args.out / "modes.csv", head, csv_rows)
     print(text)
     return 0
