@@ -41,6 +41,14 @@ class CausalDecoder(nn.Module):
             else None
         )
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # weights saved before modes were scored from their trajectories (no trajectory_embed): load
+        # them as the model they were trained as, token-only scores, so they predict as before
+        saved = any(k.startswith(prefix + "trajectory_embed.") for k in state_dict)
+        if self.trajectory_embed is not None and not saved:
+            self.trajectory_embed = None
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def hidden(self, context: Tensor) -> Tensor:
         """Per-step GRU states ``B × K × T × D`` (the decoder's last nonlinearity)."""
         b, k, _ = context.shape

@@ -180,3 +180,13 @@ def test_a_single_mode_host_has_no_trajectory_scorer():
     one, many = CausalTrajHost(num_modes=1), CausalTrajHost(num_modes=6)
     assert one.decoder.trajectory_embed is None and many.decoder.trajectory_embed is not None
     assert not any("trajectory_embed" in k for k in one.state_dict())
+
+
+def test_weights_saved_before_trajectory_scores_load_as_the_model_they_were():
+    torch.manual_seed(0)
+    old = CausalTrajHost(num_modes=6, score_trajectories=False, map_features=None, bev_channels=None).eval()
+    new = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
+    new.load_state_dict(old.state_dict())  # strict: no missing key
+    assert new.decoder.trajectory_embed is None
+    context = torch.randn(2, 6, 64)
+    assert torch.equal(new.eval().decode(context, None).mode_logits, old.decode(context, None).mode_logits)

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Why the native model lost on ETH/UCY (docs/real_data.md, "Why the native model lost"): the GRU and the
+# native model's variant D (no causal parts) trained on one leave-one-scene-out split with a long budget
+# (40 epochs, early stopping patience 8, learning rate halved after 2 epochs without a better
+# val/minADE_20), then `causaltraj eval modes` on both splits. Seed 0; resumable (a finished model is
+# skipped). The native model is trained as its config builds it; pass the first version's decoder with
+# NATIVE_EXTRA="--model.init_args.model.init_args.score_trajectories false" and another OUT.
+# Usage: scripts/native_diagnosis.sh [DATA_DIR [SCENE [OUT]]]   (default: data/ethucy univ runs/diagnosis/ethucy_univ)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DATA=${1:-data/ethucy}
+SCENE=${2:-univ}
+OUT=${3:-runs/diagnosis/ethucy_$SCENE}
+export OMP_NUM_THREADS=1
+read -r -a NATIVE_EXTRA <<< "${NATIVE_EXTRA:-}"
+D=(--data.root "$DATA" --data.scene "$SCENE" --data.window_stride 3)
+CB='[{"class_path": "lightning.pytorch.callbacks.EarlyStopping", "init_args": {"monitor": "val/minADE_20", "patience": 8}}]'
+SCHED='{"class_path": "torch.optim.lr_scheduler.ReduceLROnPlateau", "init_args": {"factor": 0.5, "patience": 2}}'
+LONG=(--seed_everything 0 --trainer.max_epochs 40 --trainer.callbacks "$CB" --model.init_args.lr_scheduler "$SCHED"
+  --model.init_args.lr_monitor val/minADE_20 --trainer.enable_progress_bar false)
+NATIVE_D=(--model.init_args.model.init_args.variant D "${NATIVE_EXTRA[@]}")
+for name in gru native_D; do
+  if [[ ! -f $OUT/$name/seed_0/checkpoints/best.ckpt || ! -f $OUT/$name/done ]]; then
+    config=configs/ethucy/gru.yaml extra=()
+    [[ $name == native_D ]] && config=configs/ethucy/causaltraj.yaml extra=("${NATIVE_D[@]}")
+    resume=()
+    [[ -f $OUT/$name/seed_0/checkpoints/last.ckpt ]] && resume=(--ckpt_path last)
+    causaltraj fit --config "$config" "${D[@]}" "${LONG[@]}" "${extra[@]}" \
+      --trainer.default_root_dir "$OUT/$name" --run_name seed_0 "${resume[@]}"
+    touch "$OUT/$name/done"
+  fi
+done
+for split in val test; do
+  causaltraj eval modes --split "$split" --config configs/ethucy/gru.yaml --ckpt "$OUT/gru/seed_0/checkpoints/best.ckpt" \
+    --name gru --out "$OUT/modes_gru_$split" -- "${D[@]}"
+  causaltraj eval modes --split "$split" --config configs/ethucy/causaltraj.yaml \
+    --ckpt "$OUT/native_D/seed_0/checkpoints/best.ckpt" --name native_D --out "$OUT/modes_native_D_$split" \
+    -- "${D[@]}" "${NATIVE_D[@]}"
+done
