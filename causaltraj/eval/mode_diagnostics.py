@@ -12,7 +12,11 @@ the validation (or test) split:
 * ``entropy``: mean entropy of the mode probabilities over log K (1 = uniform, 0 = one mode);
 * ``mode spread`` (m): mean distance of each mode's endpoint from the modes' mean endpoint — 0 when
   the modes have collapsed onto one trajectory;
-* ``mean-mode ADE`` (m): the ADE averaged over all modes (how far the typical mode is).
+* ``mean-mode ADE`` (m): the ADE averaged over all modes (how far the typical mode is);
+* ``token spread`` (only for a :class:`causaltraj.CausalWrapper` whose host's context has a mode
+  axis, ``B × K × D``, such as the native model): the mean standard deviation of the context tokens
+  across modes over their standard deviation across scenes — near 0 when every mode gets nearly the
+  same token, and the modes differ only by what the decoder makes of tiny differences.
 
 Example::
 
@@ -79,12 +83,17 @@ def mode_diagnostics(model: torch.nn.Module, batches: Iterable) -> dict[str, flo
     future), with ``samples`` and ``modes``; ``model`` is run in eval mode."""
     model.eval()
     parts: dict[str, list[Tensor]] = {c: [] for c in COLUMNS}
+    tokens: list[Tensor] = []
     modes = None
     for batch in batches:
         if batch.future is None or batch.future_mask is None:
             raise ValueError("causaltraj eval modes needs batches with a ground-truth future (a val or test split)")
         pred = model(batch)
         modes = pred.trajectories.shape[1]
+        if hasattr(model, "contexts") and modes > 1:
+            context = model.contexts(batch, with_counterfactual=False)[0]
+            if context.dim() == 3:  # B × K × D: one token per mode
+                tokens.append(context.double().cpu())
         for name, value in mode_statistics(pred.trajectories, pred.probs, batch.future, batch.future_mask).items():
             parts[name].append(value.double().cpu())
     if modes is None:
@@ -93,7 +102,12 @@ def mode_diagnostics(model: torch.nn.Module, batches: Iterable) -> dict[str, flo
     n = int(values["minADE_1"].numel())
     if n == 0:
         raise ValueError("causaltraj eval modes: no sample with a valid future step")
-    return {**{c: float(v.mean()) for c, v in values.items()}, "samples": n, "modes": modes}
+    out = {**{c: float(v.mean()) for c, v in values.items()}, "samples": n, "modes": modes}
+    if tokens:
+        across_modes = torch.cat([t.std(1).mean(-1) for t in tokens]).mean()  # per scene, then averaged
+        across_scenes = torch.cat([t.mean(1) for t in tokens]).std(0).mean()
+        out["token spread"] = float(across_modes / across_scenes.clamp(min=1e-12))
+    return out
 
 
 def main(argv: Sequence[str]) -> int:
@@ -134,12 +148,15 @@ def main(argv: Sequence[str]) -> int:
         exp.datamodule.setup("validate" if args.split == "val" else "test")
         loader = exp.datamodule.val_dataloader() if args.split == "val" else exp.datamodule.test_dataloader()
         results[name] = mode_diagnostics(exp.task.model, itertools.islice(loader, args.num_batches))
-    head = ["model", "modes", "samples", *COLUMNS]
-    rows = [[n, r["modes"], r["samples"], *[f"{r[c]:.3f}" for c in COLUMNS]] for n, r in results.items()]
+    head = ["model", "modes", "samples", *COLUMNS, "token spread"]
+    spread = {n: (f"{r['token spread']:.3f}" if "token spread" in r else "–") for n, r in results.items()}
+    rows = [[n, r["modes"], r["samples"], *[f"{r[c]:.3f}" for c in COLUMNS], spread[n]] for n, r in results.items()]
     text = f"Mode diagnostics on the {args.split} split (m where a length):\n\n" + markdown_table(head, rows) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "modes.md", text)
-    csv_rows = [[n, r["modes"], r["samples"], *[r[c] for c in COLUMNS]] for n, r in results.items()]
+    csv_rows = [
+        [n, r["modes"], r["samples"], *[r[c] for c in COLUMNS], r.get("token spread")] for n, r in results.items()
+    ]
     write_csv(args.out / "modes.csv", head, csv_rows)
     print(text)
     return 0

@@ -5,11 +5,11 @@ average it over strata and subtract its counterfactual twin); this module decode
 a GRU unrolled over the horizon, per mode.
 
 Mode scores read each mode's decoded trajectory beside its composite token. Scored from the token
-alone (the first version), the 20-mode model on ETH/UCY learnt uniform probabilities: its tokens
-differed across modes by a few hundredths (the decoder's GRU and output scale turn that into metres
-of spread), too little for the score MLP, so its most probable mode was among the worst (docs/real_data.md,
-"Why the native model lost"). The trajectory enters detached: the score learns to rank the modes
-and does not pull them towards what is easy to rank.
+alone (the first version), the 20-mode model on ETH/UCY learnt uniform mode probabilities and ranked
+one of its worst modes first, although its tokens differ across modes about as much as across scenes
+(``causaltraj eval modes``; docs/real_data.md, "Why the native model lost"): the score MLP did not
+learn which trajectory the decoder's GRU makes of a token. The trajectory enters detached: the score
+learns to rank the modes and does not pull them towards what is easy to rank.
 """
 
 from __future__ import annotations

@@ -73,3 +73,22 @@ def test_eval_modes_runs_on_a_trained_checkpoint(tmp_path, monkeypatch):
     assert "| gru | 6 | 32 |" in text  # the config's 6 modes, every val sample
     with pytest.raises(SystemExit):
         main(["eval", "modes", "--config", config, "--ckpt", str(tmp_path / "missing.ckpt")])
+
+
+def test_token_spread_is_the_modes_spread_over_the_scenes_spread(synthetic_dataset):
+    from causaltraj.data.batch import collate_samples
+    from causaltraj.eval.mode_diagnostics import mode_diagnostics
+    from causaltraj.models import CausalTraj
+
+    torch.manual_seed(0)
+    model = CausalTraj(num_modes=4, dim=16, variant="D").eval()
+    batches = [collate_samples([synthetic_dataset[i] for i in range(s, s + 8)], require_future=True) for s in (0, 8)]
+    got = mode_diagnostics(model, batches)["token spread"]
+    with torch.no_grad():
+        tokens = torch.cat([model.host.fuse(model.host.encode(b)) for b in batches]).double().numpy()  # 16 × 4 × 16
+    across_modes = tokens.std(1, ddof=1).mean(-1).mean()
+    across_scenes = tokens.mean(1).std(0, ddof=1).mean()
+    assert got == pytest.approx(across_modes / across_scenes, rel=1e-6)
+    from causaltraj.baselines import GRUPredictor
+
+    assert "token spread" not in mode_diagnostics(GRUPredictor(num_modes=4, hidden_dim=8).eval(), batches)
