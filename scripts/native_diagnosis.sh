@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Why the native model lost on ETH/UCY (docs/real_data.md, "Why the native model lost"): the GRU and the
-# native model's variant D (no causal parts) trained on one leave-one-scene-out split with a long budget
+# native model's variants D (no causal parts) and E (full, as configs/ethucy/causaltraj.yaml) trained on
+# one leave-one-scene-out split with a long budget
 # (40 epochs, early stopping patience 8, learning rate halved after 2 epochs without a better
 # val/minADE_20), then `causaltraj eval modes` on both splits. Seed 0; resumable (a finished model is
 # skipped). The native model is trained as its config builds it; pass the first version's decoder with
@@ -19,10 +20,12 @@ SCHED='{"class_path": "torch.optim.lr_scheduler.ReduceLROnPlateau", "init_args":
 LONG=(--seed_everything 0 --trainer.max_epochs 40 --trainer.callbacks "$CB" --model.init_args.lr_scheduler "$SCHED"
   --model.init_args.lr_monitor val/minADE_20 --trainer.enable_progress_bar false)
 NATIVE_D=(--model.init_args.model.init_args.variant D "${NATIVE_EXTRA[@]}")
-for name in gru native_D; do
+NATIVE_E=("${NATIVE_EXTRA[@]}")
+for name in gru native_D native_E; do
   if [[ ! -f $OUT/$name/seed_0/checkpoints/best.ckpt || ! -f $OUT/$name/done ]]; then
     config=configs/ethucy/gru.yaml extra=()
     [[ $name == native_D ]] && config=configs/ethucy/causaltraj.yaml extra=("${NATIVE_D[@]}")
+    [[ $name == native_E ]] && config=configs/ethucy/causaltraj.yaml extra=("${NATIVE_E[@]}")
     resume=()
     [[ -f $OUT/$name/seed_0/checkpoints/last.ckpt ]] && resume=(--ckpt_path last)
     causaltraj fit --config "$config" "${D[@]}" "${LONG[@]}" "${extra[@]}" \
@@ -31,9 +34,16 @@ for name in gru native_D; do
   fi
 done
 for split in val test; do
+  # validation windows as in training (every 3rd), test on every window (the tables' rule)
+  stride=3
+  [[ $split == test ]] && stride=1
+  S=(--data.root "$DATA" --data.scene "$SCENE" --data.window_stride "$stride")
   causaltraj eval modes --split "$split" --config configs/ethucy/gru.yaml --ckpt "$OUT/gru/seed_0/checkpoints/best.ckpt" \
-    --name gru --out "$OUT/modes_gru_$split" -- "${D[@]}"
+    --name gru --out "$OUT/modes_gru_$split" -- "${S[@]}"
   causaltraj eval modes --split "$split" --config configs/ethucy/causaltraj.yaml \
     --ckpt "$OUT/native_D/seed_0/checkpoints/best.ckpt" --name native_D --out "$OUT/modes_native_D_$split" \
-    -- "${D[@]}" "${NATIVE_D[@]}"
+    -- "${S[@]}" "${NATIVE_D[@]}"
+  causaltraj eval modes --split "$split" --config configs/ethucy/causaltraj.yaml \
+    --ckpt "$OUT/native_E/seed_0/checkpoints/best.ckpt" --name native_E --out "$OUT/modes_native_E_$split" \
+    -- "${S[@]}" "${NATIVE_E[@]}"
 done
