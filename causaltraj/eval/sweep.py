@@ -19,7 +19,9 @@ directory before the run changes into its own folder.
 
 Output, over every finished run under ``OUT`` (several sweep calls may share one folder):
 ``OUT/results.csv`` (one row per run: config, axis value, seed, every test metric, epochs trained,
-best epoch, fit seconds; the ``csv`` module's quoting) and ``OUT/summary.md`` (mean ± sample
+best epoch, fit seconds, and the validation metric that chose the tested checkpoint with its value —
+choose learning rates and sizes on that column, never on the test metrics; the ``csv`` module's
+quoting) and ``OUT/summary.md`` (mean ± sample
 standard deviation over seeds per config and axis value, plus the average over axis values, plus
 paired differences), both written atomically.
 Paired differences compare two configs run by run — the same seed and axis value — which removes
@@ -85,6 +87,8 @@ def run_one(
             tester = build(config, extra + test_overrides + _QUIET, seed, run_dir=folder)
             record.resumed, record.fit_seconds, record.epochs = fit.resumed, round(fit.seconds, 1), fit.epochs
             record.best_epoch, record.best_checkpoint = torch_load_epoch(best), best
+            if ckpt.monitor and ckpt.best_model_score is not None:  # restored from last.ckpt on a resume
+                record.val_monitor, record.val_score = ckpt.monitor, float(ckpt.best_model_score)
             record.metrics = test_metrics(tester, best, drop_loss=False, verbose=True)
     finally:
         os.chdir(here)
@@ -139,7 +143,7 @@ def summarise(records: Sequence[RunRecord], axis_name: str | None, metrics: Sequ
     groups: dict[tuple[str, str], list[RunRecord]] = {}
     for r in records:
         groups.setdefault((Path(r.config).stem, r.axis), []).append(r)
-    head = ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best)", "fit s"]
+    head = ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best)", "fit s", "val"]
     rows = []
     for (cfg, axis), rs in groups.items():
         row = [cfg] + ([axis] if axis_name else []) + [",".join(str(r.seed) for r in rs)]
@@ -148,6 +152,7 @@ def summarise(records: Sequence[RunRecord], axis_name: str | None, metrics: Sequ
             for m in names
         ]
         row += [", ".join(f"{r.epochs} ({r.best_epoch})" for r in rs), ", ".join(f"{r.fit_seconds:.0f}" for r in rs)]
+        row.append(_val_cell(rs))
         rows.append(row)
     lines = [markdown_table(head, rows)]
     if axis_name:
@@ -173,6 +178,13 @@ def summarise(records: Sequence[RunRecord], axis_name: str | None, metrics: Sequ
             markdown_table(["config", "seeds", *names], averages),
         ]
     return "\n".join(lines) + "\n"
+
+
+def _val_cell(records: Sequence[RunRecord]) -> str:
+    """``monitor: mean ± std`` of the runs' checkpoint-selecting validation scores ("–" without)."""
+    scores = [r.val_score for r in records if r.val_score is not None]
+    monitors = sorted({r.val_monitor for r in records if r.val_monitor})
+    return f"{'/'.join(monitors)}: {_fmt(scores)}" if scores else "–"
 
 
 def sign_test_p(wins: int, n: int) -> float:
@@ -297,6 +309,8 @@ def main(argv: Sequence[str]) -> int:
             "epochs": r.epochs,
             "best_epoch": r.best_epoch,
             "fit_seconds": r.fit_seconds,
+            "val_monitor": r.val_monitor,
+            "val_score": r.val_score,
         }
         for r in records
     ]

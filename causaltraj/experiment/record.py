@@ -30,7 +30,9 @@ class RunRecord:
     errors, fractions for miss rates), ``params`` (all parameters of the predictor, frozen ones
     included), ``latency_ms`` (CPU, batch 1, median over scenes), ``fit_seconds`` (wall time of
     the fit in this process), ``epochs`` (trained), ``best_epoch`` and ``best_checkpoint`` (the
-    checkpoint tested), ``folder`` (the run's folder), ``resumed`` (the fit continued from
+    checkpoint tested), ``val_monitor`` and ``val_score`` (the validation metric that chose that
+    checkpoint and its value there: what a choice of learning rate or size may look at), ``folder``
+    (the run's folder), ``resumed`` (the fit continued from
     ``last.ckpt``), ``commit`` (of the code that ran), ``error`` (one line, for a failed run).
     """
 
@@ -49,6 +51,8 @@ class RunRecord:
     epochs: int | None = None
     best_epoch: int | None = None
     best_checkpoint: str | None = None
+    val_monitor: str | None = None
+    val_score: float | None = None
     folder: str | None = None
     resumed: bool = False
     commit: str | None = None

@@ -41,6 +41,12 @@ def test_sweep_runs_skips_and_summarises(tmp_path):
     run = out / "gru" / "iid" / "seed0"
     assert (run / "checkpoints" / "last.ckpt").is_file() and list(run.glob("logs/version_*/metrics.csv"))
     assert not (run / "runs").exists()  # logs and checkpoints in the sweep's own folder, nowhere else
+    # the validation score that chose the tested checkpoint, against the logger's own per-epoch values
+    logged = list(csv.DictReader(next(run.glob("logs/version_*/metrics.csv")).open()))
+    monitor = gru[0]["val_monitor"]
+    assert monitor and monitor.startswith("val/")
+    best = min(float(r[monitor]) for r in logged if r.get(monitor))
+    assert gru[0]["val_score"] == pytest.approx(best, rel=1e-6)
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert len(rows) == 8 and {r["axis"] for r in rows} == {"iid", "shifted"}
     summary = (out / "summary.md").read_text()
@@ -62,6 +68,7 @@ def test_interrupted_run_resumes_from_last_checkpoint(tmp_path):
     assert main([*args, "--trainer.max_epochs", "2"]) == 0
     record = json.loads(result.read_text())
     assert record["resumed"] is True and record["epochs"] == 2
+    assert record["val_score"] is not None  # the checkpoint callback's best score survives the resume
 
 
 def test_summary_averages_over_the_axis_per_seed():
