@@ -1,5 +1,8 @@
 #!/usr/bin/env bash
-# The trained-model tables of docs/real_data.md: ApolloScape (file splits of the configs) and ETH/UCY
+# The 6-epoch trained-model tables of docs/real_data.md, made with the configs as they were up to commit
+# d192381 (StepLR, patience 3, `combine: learned`); at later commits the configs train to convergence, so
+# rerun this script at d192381 to reproduce those tables.
+# ApolloScape (file splits of the configs) and ETH/UCY
 # (leave one scene out). Budgets are fixed epoch counts (early stopping may end a run sooner), so a
 # rerun trains the same models whatever the machine's load. Resumable: rerun the same command after an
 # interruption; finished runs are skipped and an interrupted one continues from its last checkpoint.

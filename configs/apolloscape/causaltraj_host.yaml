@@ -2,7 +2,7 @@
 #   causaltraj fit  --config configs/apolloscape/causaltraj_host.yaml            # resume a killed run: add --ckpt_path last
 #   causaltraj test --config configs/apolloscape/causaltraj_host.yaml --ckpt_path runs/apolloscape/causaltraj_host/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
-# val/WSADE (patience 3), best checkpoint kept. See docs/real_data.md for results.
+# val/WSADE (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs), best checkpoint kept. See docs/real_data.md for results.
 model:
   class_path: causaltraj.tasks.apolloscape.ApolloScapeTask
   init_args:
@@ -19,7 +19,8 @@ model:
         n_strata: 1
     eval_modes: [1]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
-    lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}
+    lr_scheduler: {class_path: torch.optim.lr_scheduler.ReduceLROnPlateau, init_args: {factor: 0.5, patience: 2}}
+    lr_monitor: val/WSADE
 data:
   class_path: causaltraj.data.ApolloScapeDataModule
   init_args:
@@ -32,7 +33,7 @@ data:
       - {class_path: causaltraj.data.transforms.RandomRotation, init_args: {max_degrees: 15.0}}
       - {class_path: causaltraj.data.transforms.RandomMirror}
 trainer:
-  max_epochs: 15
+  max_epochs: 60
   callbacks:
-    - {class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/WSADE}}
+    - {class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/WSADE, patience: 8}}
     - {class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter}

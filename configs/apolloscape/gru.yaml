@@ -4,7 +4,7 @@
 #   causaltraj predict --config configs/apolloscape/gru.yaml --ckpt_path runs/apolloscape/gru/best.ckpt
 # Same file splits as cv.yaml (5 val, 6 test, 32 train). Agent features: x y vx vy ax ay + heading
 # cos/sin + length width (10).
-# Training: augmentation (rotation about the target, mirror), early stopping (patience 3).
+# Training: augmentation (rotation about the target, mirror), early stopping (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs).
 model:
   class_path: causaltraj.tasks.apolloscape.ApolloScapeTask
   init_args:
@@ -13,7 +13,8 @@ model:
       init_args: {future_steps: 6, num_modes: 1, agent_features: 10, use_map: false}
     eval_modes: [1]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
-    lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}
+    lr_scheduler: {class_path: torch.optim.lr_scheduler.ReduceLROnPlateau, init_args: {factor: 0.5, patience: 2}}
+    lr_monitor: val/WSADE
 data:
   class_path: causaltraj.data.ApolloScapeDataModule
   init_args:
@@ -26,7 +27,7 @@ data:
       - {class_path: causaltraj.data.transforms.RandomRotation, init_args: {max_degrees: 15.0}}
       - {class_path: causaltraj.data.transforms.RandomMirror}
 trainer:
-  max_epochs: 15
+  max_epochs: 60
   callbacks:
-    - {class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/WSADE}}
+    - {class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/WSADE, patience: 8}}
     - {class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter}

@@ -1,10 +1,11 @@
-# The GRU of gru.yaml in CausalWrapper. No map here, so no backdoor (it stratifies map tokens):
-# the zero counterfactual on the target token only, combined by a learned MLP (subtraction would cancel
-# the target-independent social context).
+# The GRU of gru.yaml in CausalWrapper with its defaults for data without a map (no backdoor: it
+# stratifies map tokens): the zero counterfactual on the target token, combined as the total direct
+# effect — trained as the plain GRU, Y = Y_f − α·(Y_c − Ȳ_c) at inference with α chosen on validation
+# at every validation epoch (α = 0 is the GRU exactly). See docs/causal_plugin.md, "Verdict".
 #   causaltraj fit  --config configs/apolloscape/gru_causal.yaml            # resume a killed run: add --ckpt_path last
 #   causaltraj test --config configs/apolloscape/gru_causal.yaml --ckpt_path runs/apolloscape/gru_causal/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
-# val/WSADE (patience 3), best checkpoint kept. See docs/real_data.md for results.
+# val/WSADE (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs), best checkpoint kept. See docs/real_data.md for results.
 model:
   class_path: causaltraj.tasks.apolloscape.ApolloScapeTask
   init_args:
@@ -14,10 +15,11 @@ model:
         host:
           class_path: causaltraj.baselines.GRUPredictor
           init_args: {future_steps: 6, num_modes: 1, agent_features: 10, use_map: false}
-        combine: learned
+        combine: tde
     eval_modes: [1]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
-    lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}
+    lr_scheduler: {class_path: torch.optim.lr_scheduler.ReduceLROnPlateau, init_args: {factor: 0.5, patience: 2}}
+    lr_monitor: val/WSADE
 data:
   class_path: causaltraj.data.ApolloScapeDataModule
   init_args:
@@ -30,7 +32,7 @@ data:
       - {class_path: causaltraj.data.transforms.RandomRotation, init_args: {max_degrees: 15.0}}
       - {class_path: causaltraj.data.transforms.RandomMirror}
 trainer:
-  max_epochs: 15
+  max_epochs: 60
   callbacks:
-    - {class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/WSADE}}
+    - {class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/WSADE, patience: 8}}
     - {class_path: causaltraj.eval.apolloscape_submission.ApolloScapeSubmissionWriter}

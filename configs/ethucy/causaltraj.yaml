@@ -3,7 +3,7 @@
 #   causaltraj fit  --config configs/ethucy/causaltraj.yaml --data.scene eth            # resume a killed run: add --ckpt_path last
 #   causaltraj test --config configs/ethucy/causaltraj.yaml --data.scene eth --ckpt_path runs/ethucy/causaltraj/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
-# val/minADE_20 (patience 3), best checkpoint kept. See docs/real_data.md for results.
+# val/minADE_20 (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs), best checkpoint kept. See docs/real_data.md for results.
 model:
   class_path: causaltraj.tasks.TrajectoryTask
   init_args:
@@ -12,7 +12,8 @@ model:
       init_args: {num_modes: 20, dim: 48, map_features: null, bev_channels: null, n_strata: 1}
     eval_modes: [1, 20]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
-    lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}
+    lr_scheduler: {class_path: torch.optim.lr_scheduler.ReduceLROnPlateau, init_args: {factor: 0.5, patience: 2}}
+    lr_monitor: val/minADE_20
 data:
   class_path: causaltraj.data.EthUcyDataModule
   init_args:
@@ -21,5 +22,5 @@ data:
       - {class_path: causaltraj.data.transforms.RandomRotation}
       - {class_path: causaltraj.data.transforms.RandomMirror}
 trainer:
-  max_epochs: 15
-  callbacks: [{class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/minADE_20}}]
+  max_epochs: 60
+  callbacks: [{class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/minADE_20, patience: 8}}]

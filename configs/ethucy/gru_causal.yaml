@@ -1,10 +1,11 @@
-# The GRU of gru.yaml in CausalWrapper. No map here, so no backdoor (it stratifies map tokens):
-# the zero counterfactual on the target token only, combined by a learned MLP (subtraction would cancel
-# the target-independent social context).
+# The GRU of gru.yaml in CausalWrapper with its defaults for data without a map (no backdoor: it
+# stratifies map tokens): the zero counterfactual on the target token, combined as the total direct
+# effect — trained as the plain GRU, Y = Y_f − α·(Y_c − Ȳ_c) at inference with α chosen on validation
+# at every validation epoch (α = 0 is the GRU exactly). See docs/causal_plugin.md, "Verdict".
 #   causaltraj fit  --config configs/ethucy/gru_causal.yaml --data.scene eth            # resume a killed run: add --ckpt_path last
 #   causaltraj test --config configs/ethucy/gru_causal.yaml --data.scene eth --ckpt_path runs/ethucy/gru_causal/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
-# val/minADE_20 (patience 3), best checkpoint kept. See docs/real_data.md for results.
+# val/minADE_20 (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs), best checkpoint kept. See docs/real_data.md for results.
 model:
   class_path: causaltraj.tasks.TrajectoryTask
   init_args:
@@ -12,10 +13,11 @@ model:
       class_path: causaltraj.CausalWrapper
       init_args:
         host: {class_path: causaltraj.baselines.GRUPredictor, init_args: {num_modes: 20, use_map: false}}
-        combine: learned
+        combine: tde
     eval_modes: [1, 20]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
-    lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}
+    lr_scheduler: {class_path: torch.optim.lr_scheduler.ReduceLROnPlateau, init_args: {factor: 0.5, patience: 2}}
+    lr_monitor: val/minADE_20
 data:
   class_path: causaltraj.data.EthUcyDataModule
   init_args:
@@ -24,5 +26,5 @@ data:
       - {class_path: causaltraj.data.transforms.RandomRotation}
       - {class_path: causaltraj.data.transforms.RandomMirror}
 trainer:
-  max_epochs: 15
-  callbacks: [{class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/minADE_20}}]
+  max_epochs: 60
+  callbacks: [{class_path: lightning.pytorch.callbacks.EarlyStopping, init_args: {monitor: val/minADE_20, patience: 8}}]
