@@ -25,10 +25,16 @@ class CausalDecoder(nn.Module):
     lateral / longitudinal maneuver logits (B × 3 each) from the mode-pooled context."""
 
     def __init__(
-        self, dim: int, future_steps: int, output_scale: float = 10.0, score_trajectories: bool = True
+        self,
+        dim: int,
+        future_steps: int,
+        output_scale: float = 10.0,
+        score_trajectories: bool = True,
+        score_shapes_tokens: bool = True,
     ) -> None:
         super().__init__()
         self.future_steps, self.output_scale = future_steps, output_scale
+        self.score_shapes_tokens = score_shapes_tokens
         self.gru = nn.GRU(dim, dim, batch_first=True)
         self.step = nn.Linear(dim, 4)
         self.score = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, 1))
@@ -63,7 +69,9 @@ class CausalDecoder(nn.Module):
         traj = torch.cumsum(step[..., :2], 2) * self.output_scale
         scales = (F.softplus(step[..., 2:]) + 1e-3) * self.output_scale
         pooled = context.amax(1)
-        score_in = context
+        # without score_shapes_tokens the mode score's gradient stops at the token: the token also
+        # drives that mode's trajectory, and pushing it towards a higher score moves the trajectory
+        score_in = context if self.score_shapes_tokens else context.detach()
         if self.trajectory_embed is not None:  # positions in output units (10 m), detached: see the module doc
             score_in = context + self.trajectory_embed((traj.detach() / self.output_scale).flatten(-2))
         return traj, scales, self.score(score_in).squeeze(-1), self.lateral(pooled), self.longitudinal(pooled)

@@ -52,6 +52,7 @@ class CausalTraj(CausalWrapper):
         :class:`CausalTrajHost`.
     progressive_stages: T_rec of the full model.
     score_trajectories: mode scores read the decoded trajectories too (see CausalDecoder).
+    score_shapes_tokens: the mode score's gradient reaches the composite tokens (see CausalTrajHost).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -81,6 +82,7 @@ class CausalTraj(CausalWrapper):
         bev_resolution: float = 2.0,
         backdoor_loss: Literal["norm", "squared"] = "norm",
         score_trajectories: bool = True,
+        score_shapes_tokens: bool = True,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -97,6 +99,7 @@ class CausalTraj(CausalWrapper):
             bev_agent_channels=bev_agent_channels,
             bev_resolution=bev_resolution,
             score_trajectories=score_trajectories,
+            score_shapes_tokens=score_shapes_tokens,
         )
         causal = variant != "D"
         backdoor = (

@@ -45,6 +45,8 @@ class CausalTrajHost(nn.Module):
     bev_resolution: metres per BEV cell (for ``redraw``).
     score_trajectories: mode scores read each mode's decoded trajectory beside its composite token
         (:class:`CausalDecoder`); only with several modes (one mode needs no score).
+    score_shapes_tokens: let the mode score's gradient reach the composite tokens (off: it trains
+        the score head only).
     """
 
     def __init__(
@@ -63,6 +65,7 @@ class CausalTrajHost(nn.Module):
         bev_agent_channels: Sequence[int] = (0,),
         bev_resolution: float = 2.0,
         score_trajectories: bool = True,
+        score_shapes_tokens: bool = True,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -77,7 +80,12 @@ class CausalTrajHost(nn.Module):
         self.progressive = CrossModalProgressiveFusion(dim, num_modes, progressive_stages, num_heads)
         self.dual_scale = DualScaleFusion(dim) if dual_scale else None
         self.composite = nn.Sequential(nn.Linear(2 * dim if dual_scale else dim, dim), nn.ReLU(), nn.Linear(dim, dim))
-        self.decoder = CausalDecoder(dim, future_steps, score_trajectories=score_trajectories and num_modes > 1)
+        self.decoder = CausalDecoder(
+            dim,
+            future_steps,
+            score_trajectories=score_trajectories and num_modes > 1,
+            score_shapes_tokens=score_shapes_tokens,
+        )
 
     def encode_target(self, batch: SceneBatch) -> Tensor:
         """X^h alone (``B × D``): the counterfactual pass re-encodes only the target."""
