@@ -73,7 +73,7 @@ class CausalDecoder(nn.Module):
         # drives that mode's trajectory, and pushing it towards a higher score moves the trajectory
         score_in = context if self.score_shapes_tokens else context.detach()
         if self.trajectory_embed is not None:  # positions in output units (10 m), detached: see the module doc
-            score_in = context + self.trajectory_embed((traj.detach() / self.output_scale).flatten(-2))
+            score_in = score_in + self.trajectory_embed((traj.detach() / self.output_scale).flatten(-2))
         return traj, scales, self.score(score_in).squeeze(-1), self.lateral(pooled), self.longitudinal(pooled)
 
     def forward(self, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:

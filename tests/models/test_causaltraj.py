@@ -190,3 +190,14 @@ def test_weights_saved_before_trajectory_scores_load_as_the_model_they_were():
     assert new.decoder.trajectory_embed is None
     context = torch.randn(2, 6, 64)
     assert torch.equal(new.eval().decode(context, None).mode_logits, old.decode(context, None).mode_logits)
+
+
+@pytest.mark.parametrize("shapes", [True, False])
+def test_the_mode_scores_gradient_reaches_the_tokens_only_when_asked(shapes):
+    decoder = CausalDecoder(16, 12, score_shapes_tokens=shapes)
+    context = torch.randn(2, 3, 16, requires_grad=True)
+    hidden = decoder.hidden(context).detach()  # the trajectory path is cut here, the score's is not
+    _, _, logits, _, _ = decoder.readout(hidden, context)
+    (grad,) = torch.autograd.grad(logits.sum(), context, allow_unused=True)
+    reached = grad is not None and grad.abs().max() > 0
+    assert reached == shapes
