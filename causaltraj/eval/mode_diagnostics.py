@@ -27,7 +27,6 @@ Example::
 
 from __future__ import annotations
 
-import argparse
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -111,29 +110,16 @@ def mode_diagnostics(model: torch.nn.Module, batches: Iterable) -> dict[str, flo
 
 
 def main(argv: Sequence[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="causaltraj eval modes",
-        allow_abbrev=False,
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--config", action="append", required=True, help="a model's config (repeat per model)")
-    p.add_argument("--ckpt", action="append", required=True, help="its checkpoint (one per --config, same order)")
-    p.add_argument("--name", action="append", default=None, help="row names (default: config stems)")
+    from causaltraj.tool_args import checkpoint_models, checkpoint_tool_parser
+
+    p = checkpoint_tool_parser("causaltraj eval modes", __doc__, "row")
     p.add_argument("--split", choices=("val", "test"), default="val")
     p.add_argument("--num-batches", type=int, default=None, help="at most this many batches (default: all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/eval/modes"))
     p.add_argument("overrides", nargs="*", help="CLI overrides applied to every config, e.g. --data.root DIR")
     args, extra = p.parse_known_args(list(argv))
-    if len(args.ckpt) != len(args.config):
-        p.error(f"{len(args.config)} --config but {len(args.ckpt)} --ckpt: give one checkpoint per config")
-    names = args.name or [Path(c).stem for c in args.config]
-    if len(names) != len(args.config):
-        p.error("give one --name per --config")
-    for ckpt in args.ckpt:
-        if not Path(ckpt).is_file():
-            p.error(f"--ckpt {ckpt}: no such file")
+    models = checkpoint_models(p, args)
 
     import itertools
 
@@ -142,7 +128,7 @@ def main(argv: Sequence[str]) -> int:
     from causaltraj.io import load_task_weights
 
     results = {}
-    for name, config, ckpt in zip(names, args.config, args.ckpt):
+    for name, config, ckpt in models:
         exp = build(config, [*args.overrides, *extra], seed=args.seed)
         load_task_weights(exp.task, ckpt)
         exp.datamodule.setup("validate" if args.split == "val" else "test")

@@ -14,7 +14,6 @@ Writes ``sensitivity.md`` and ``sensitivity.csv`` under ``--out`` (atomically).
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -46,35 +45,23 @@ def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, d
 
 
 def main(argv: Sequence[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="causaltraj eval sensitivity",
-        allow_abbrev=False,
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--config", action="append", required=True, help="a model's config (repeat per model)")
-    p.add_argument("--ckpt", action="append", required=True, help="its checkpoint (one per --config, same order)")
-    p.add_argument("--name", action="append", default=None, help="column names (default: config stems)")
+    from causaltraj.tool_args import checkpoint_models, checkpoint_tool_parser
+
+    p = checkpoint_tool_parser("causaltraj eval sensitivity", __doc__)
     p.add_argument("--num-batches", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/sensitivity"))
     p.add_argument("overrides", nargs="*", help="CLI overrides applied to every config, e.g. --data.num_test=256")
     args, extra = p.parse_known_args(list(argv))
-    if len(args.ckpt) != len(args.config):
-        p.error(f"{len(args.config)} --config but {len(args.ckpt)} --ckpt: give one checkpoint per config")
-    names = args.name or [Path(c).stem for c in args.config]
-    if len(names) != len(args.config):
-        p.error("give one --name per --config")
-    for ckpt in args.ckpt:
-        if not Path(ckpt).is_file():
-            p.error(f"--ckpt {ckpt}: no such file")
+    models = checkpoint_models(p, args)
+    names = [name for name, _, _ in models]
 
     from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
     from causaltraj.experiment.factory import build
     from causaltraj.io import load_task_weights
 
     results = {}
-    for name, config, ckpt in zip(names, args.config, args.ckpt):
+    for name, config, ckpt in models:
         exp = build(config, [*args.overrides, *extra], seed=args.seed)
         load_task_weights(exp.task, ckpt)
         results[name] = sensitivity_of(exp.task, exp.datamodule, args.num_batches, args.seed)
