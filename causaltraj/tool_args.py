@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any, NoReturn
 
 
@@ -47,8 +48,6 @@ def add_checkpoint_arguments(parser: argparse.ArgumentParser, what: str = "colum
 def checkpoint_models(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[tuple[str, str, str]]:
     """(name, config, checkpoint) of :func:`add_checkpoint_arguments`' options, checked: as many
     checkpoints and names as configs, and every checkpoint a file (else ``parser.error``)."""
-    from pathlib import Path
-
     if len(args.ckpt) != len(args.config):
         parser.error(f"{len(args.config)} --config but {len(args.ckpt)} --ckpt: give one checkpoint per config")
     names = args.name or [Path(c).stem for c in args.config]

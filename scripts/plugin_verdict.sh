@@ -23,7 +23,6 @@ fi
 # half-finished twin still training the same cell
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT INT TERM
 export OMP_NUM_THREADS=1
-export CAUSALTRAJ_COMMIT=${CAUSALTRAJ_COMMIT:-$(git rev-parse HEAD 2>/dev/null || echo unknown)}
 SEEDS=(0 1 2 3 4)
 PAIRS=(map_confounded history_confounded)
 GRU_METHODS=(erm plugin reweight group_dro augment oracle cause_oracle
@@ -53,12 +52,15 @@ if [[ $PART == hosts || $PART == all ]]; then
   run_pairs causaltraj "${PAIRS[*]}" "${HOST_METHODS[@]}" map_blind
   causaltraj testbed report --out "$OUT" --host causaltraj
   # PGP and CS-LSTM side by side, one core each (a backdoor method is skipped for CS-LSTM: no map tokens)
+  # both in the background (a foreground run would outlive the trap on Ctrl-C or kill)
   causaltraj testbed run --pair history_confounded --host pgp --seeds "${SEEDS[@]}" --out "$OUT" \
     --methods "${HOST_METHODS[@]}" &
   pgp=$!
   causaltraj testbed run --pair history_confounded --host cslstm --seeds "${SEEDS[@]}" --out "$OUT" \
-    --methods "${HOST_METHODS[@]}"
+    --methods "${HOST_METHODS[@]}" &
+  cslstm=$!
   wait "$pgp"
+  wait "$cslstm"
   causaltraj testbed report --out "$OUT" --host pgp
   causaltraj testbed report --out "$OUT" --host cslstm
 fi

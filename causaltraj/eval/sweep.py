@@ -43,7 +43,7 @@ from pathlib import Path
 from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
-from causaltraj.experiment.record import RunRecord, load_records
+from causaltraj.experiment.record import RunRecord, code_commit, load_records
 from causaltraj.tool_args import ToolParser
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -96,28 +96,8 @@ def run_one(
     return record
 
 
-def _commit() -> str | None:
-    """The git commit of the code that ran (recorded with each result), if this is a git checkout."""
-    import subprocess
-
-    try:
-        return (
-            subprocess.run(
-                ["git", "rev-parse", "--short", "HEAD"],
-                cwd=Path(__file__).parent,
-                text=True,
-                capture_output=True,
-                timeout=10,
-                check=True,
-            ).stdout.strip()
-            or None
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
 #: the commit of the code this process imported (what actually runs), recorded with every result
-_COMMIT = _commit()
+_COMMIT = code_commit()
 
 
 def torch_load_epoch(path: str) -> int | None:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import time
 from collections.abc import Callable, Sequence
@@ -47,8 +46,12 @@ from causaltraj.data.synthetic.datamodule import (
     SyntheticTrajectoryDataset,
     scene_groups,
 )
+from causaltraj.experiment.record import code_commit
 
 NUM_GROUPS = len(GROUP_NAMES)
+#: the commit of the code this process imported, recorded with every run (taken now: a sweep that
+#: outlives a merge still records the code it runs)
+_COMMIT = code_commit()
 #: the CSV's metric columns: minADE_k overall, in the worst group, per group; effect errors
 CSV_COLUMNS: tuple[str, ...] = ("overall", "worst", *GROUP_NAMES, "do(A)", "do(C)")
 
@@ -314,7 +317,12 @@ VariantPredictor = Callable[[Any], list[tuple[Tensor, Tensor]]]
 @torch.no_grad()
 def predict(model: nn.Module, scenes, seed: int, batch_size: int = 500) -> tuple[Tensor, Tensor]:
     """Trajectories ``S × K × T_f × 2`` and mode probabilities ``S × K`` of ``model`` on ``scenes``."""
-    return predict_batched(lambda batch: [model(batch)], model, scenes, seed, batch_size)[0]
+
+    def one(batch) -> list[tuple[Tensor, Tensor]]:
+        pred = model(batch)
+        return [(pred.trajectories, pred.probs)]
+
+    return predict_batched(one, model, scenes, seed, batch_size)[0]
 
 
 @torch.no_grad()
@@ -332,9 +340,11 @@ def predict_tde_alphas(
     return predict_batched(variants, wrapper, scenes, seed, batch_size)
 
 
-def predict_batched(forward: Callable, model: nn.Module, scenes, seed: int, batch_size: int) -> list:
-    """``forward(batch)`` → a list of predictions (or of (trajectories, probs) pairs), one per
-    variant, over ``scenes`` in batches of ``batch_size``; concatenated per variant."""
+def predict_batched(
+    forward: Callable[[Any], list[tuple[Tensor, Tensor]]], model: nn.Module, scenes, seed: int, batch_size: int
+) -> list[tuple[Tensor, Tensor]]:
+    """``forward(batch)`` → (trajectories, probs) per variant, over ``scenes`` in batches of
+    ``batch_size``; concatenated per variant."""
     from causaltraj.data.batch import collate_samples
 
     dataset = SyntheticTrajectoryDataset(scenes, "testbed")
@@ -343,7 +353,7 @@ def predict_batched(forward: Callable, model: nn.Module, scenes, seed: int, batc
     parts: list[list[tuple[Tensor, Tensor]]] = []
     for start in range(0, len(dataset), batch_size):
         batch = collate_samples([dataset[i] for i in range(start, min(start + batch_size, len(dataset)))])
-        parts.append([p if isinstance(p, tuple) else (p.trajectories, p.probs) for p in forward(batch)])
+        parts.append(forward(batch))
     return [(torch.cat([b[v][0] for b in parts]), torch.cat([b[v][1] for b in parts])) for v in range(len(parts[0]))]
 
 
@@ -383,6 +393,7 @@ def effect_error(
     b = generate_scenes(n, test_domain, seed=seed_test, config=config, intervention=off)
     true = torch.from_numpy(a.future - b.future)
     keep = torch.from_numpy(a.truth["crosswalk"])
+    truth = {"true": float(true.norm(dim=-1).mean(-1)[keep].mean()), "scenes": int(keep.sum())}
     out = []
     for pa, pb in zip(predict_variants(a), predict_variants(b)):
         pred = expected_trajectory(*pa) - expected_trajectory(*pb)
@@ -390,9 +401,9 @@ def effect_error(
         out.append(
             {
                 "error": float(err.mean()),
-                "true": float(true.norm(dim=-1).mean(-1)[keep].mean()),
+                "true": truth["true"],
                 "predicted": float(pred.norm(dim=-1).mean(-1)[keep].mean()),
-                "scenes": int(keep.sum()),
+                "scenes": truth["scenes"],
             }
         )
     return out
@@ -569,7 +580,7 @@ def run_cell(pair: str, method: str, seed: int, size: TestbedSize, out: Path, ho
         "test": evaluate(model, pair, METHODS[method], size, seed, host),
         "host": platform.node(),
         "torch_threads": torch.get_num_threads(),
-        "commit": os.environ.get("CAUSALTRAJ_COMMIT"),
+        "commit": _COMMIT,
     }
     if host != "gru":
         record["predictor"] = host

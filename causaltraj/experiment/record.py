@@ -16,6 +16,28 @@ from pathlib import Path
 from typing import Any
 
 
+def code_commit() -> str | None:
+    """The short git commit of this package's checkout (``None`` outside a git checkout). Call it at
+    import time of the module that records results: a long run then records the code it imported,
+    not whatever the checkout holds when it finishes."""
+    import subprocess
+
+    try:
+        return (
+            subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"],
+                cwd=Path(__file__).parent,
+                text=True,
+                capture_output=True,
+                timeout=10,
+                check=True,
+            ).stdout.strip()
+            or None
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 @dataclass
 class RunRecord:
     """A run of one config on one test condition.

@@ -50,8 +50,10 @@ class CausalDecoder(nn.Module):
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
         # weights saved before modes were scored from their trajectories (no trajectory_embed): load
         # them as the model they were trained as, token-only scores, so they predict as before
-        saved = any(k.startswith(prefix + "trajectory_embed.") for k in state_dict)
-        if self.trajectory_embed is not None and not saved:
+        # (a state dict without this decoder at all, e.g. a partial non-strict load, changes nothing)
+        holds_decoder = any(k.startswith(prefix + "score.") for k in state_dict)
+        has_scorer = any(k.startswith(prefix + "trajectory_embed.") for k in state_dict)
+        if self.trajectory_embed is not None and holds_decoder and not has_scorer:
             self.trajectory_embed = None
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 

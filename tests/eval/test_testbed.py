@@ -2,6 +2,7 @@
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -242,6 +243,17 @@ def test_tde_alpha_curves_score_the_saved_weights_at_every_alpha(tmp_path):
     curve = json.loads((out / "map_confounded/tde/seed_0/tde_alpha.json").read_text())
     record = json.loads((out / "map_confounded/tde/seed_0/result.json").read_text())
     erm = json.loads((out / "map_confounded/erm/seed_0/result.json").read_text())
+    # the run records the commit of the code it imported (git's own answer for this checkout), with
+    # no environment variable set by whoever started it
+    import subprocess
+
+    head = (
+        subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(testbed.__file__).parent, text=True, capture_output=True
+        ).stdout.strip()
+        or None
+    )
+    assert record["commit"] == head
     chosen = curve["alphas"].index(record["fit"]["tde_alpha"])
     assert curve["scores"][chosen]["overall"] == pytest.approx(record["test"]["overall"]["minADE_1"], rel=1e-6)
     # trained factual-only from the same seed: at α = 0 the TDE wrapper is the plain host

@@ -201,3 +201,10 @@ def test_the_mode_scores_gradient_reaches_the_tokens_only_when_asked(shapes):
     (grad,) = torch.autograd.grad(logits.sum(), context, allow_unused=True)
     reached = grad is not None and grad.abs().max() > 0
     assert reached == shapes
+
+
+def test_a_partial_state_dict_without_the_decoder_keeps_the_trajectory_scorer():
+    host = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
+    partial = {k: v for k, v in host.state_dict().items() if k.startswith("temporal.")}
+    host.load_state_dict(partial, strict=False)  # e.g. warm-starting the encoder only
+    assert host.decoder.trajectory_embed is not None
