@@ -4,36 +4,55 @@
 #   search   the learning rate of each trained model, chosen on VALIDATION only: ETH/UCY with univ held
 #            out (the smallest training set: the other four scenes' train/ files; validation on their
 #            val/ files), seed 0, lr ∈ {1e-3, 2e-3, 4e-3}. The choice is the lowest `val_score` (the
-#            early-stopping metric at the tested checkpoint) in runs/zoo/search/results.csv; the test
-#            metrics that the sweep also prints are not looked at for it.
+#            early-stopping metric at the tested checkpoint; `python -m causaltraj.eval.grid_choice
+#            runs/zoo/search CONFIG` prints it); the test metrics that the sweep also prints are not
+#            looked at. When the choice is an end of the grid, the grid is extended by halving (or
+#            doubling) that end until the choice is interior or the bound 1.25e-4 / 1.6e-2 is reached.
+#   search-apollo  the same on ApolloScape's validation sequences (runs/zoo/search_apollo; the
+#            apollo tables use its choice)
 #   ethucy   every model (± the plug-in) on the five leave-one-scene-out splits, seeds 0-2 (0-4 for the
-#            plug-in pairs), each at its chosen learning rate (LR_<CONFIG> below, default the configs'
-#            2e-3 until the search has run)
+#            plug-in pairs), each at its chosen learning rate (LR_<CONFIG>, e.g. LR_GRU=0.001, overrides
+#            the search's choice; without either the run stops and says so)
 #   apollo   the same on ApolloScape's file splits
 #
 # Budgets are the configs' own: at most 60 epochs, early stopping with patience 8 on the validation
 # metric, learning rate halved after 2 epochs without a better one. Resumable (a finished run is
 # skipped, an interrupted one continues from last.ckpt); one torch thread per run.
-# Usage: scripts/zoo_tables.sh [search|ethucy|apollo] [DATA_DIR]   (DATA_DIR holds ethucy/ and apolloscape/)
+# Usage: scripts/zoo_tables.sh [search|search-apollo|ethucy|apollo] [DATA_DIR]   (DATA_DIR holds ethucy/ and apolloscape/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PART=${1:?usage: $0 search|ethucy|apollo [DATA_DIR]}
+PART=${1:?usage: $0 search|search-apollo|ethucy|apollo [DATA_DIR]}
 DATA=${2:-data}
 export OMP_NUM_THREADS=1
 TRAINED=(gru cslstm causaltraj_host causaltraj)
-lr_of() {  # the chosen learning rate of a config (its plug-in twin shares its host's)
-  local name=${1%_causal}
+lr_of() {  # lr_of SEARCH_DIR CONFIG: its chosen learning rate (a plug-in twin shares its host's)
+  local name=${2%_causal}
   local var="LR_${name^^}"
-  echo "${!var:-0.002}"
+  if [[ -n ${!var:-} ]]; then
+    echo "${!var}"
+  else
+    python -m causaltraj.eval.grid_choice "$1" "$name" | cut -d' ' -f1
+  fi
+}
+search() {  # search SEARCH_DIR CONFIG_DIR SWEEP_ARGS...: every trained config over the lr grid, extended at its ends
+  local out=$1 dir=$2; shift 2
+  for cfg in "${TRAINED[@]}"; do
+    local grid=0.001,0.002,0.004
+    while [[ $grid != - ]]; do
+      causaltraj sweep --configs "$dir/$cfg.yaml" --seeds 0 --axis "model.init_args.optimizer.init_args.lr=$grid" \
+        --out "$out" "$@"
+      grid=$(python -m causaltraj.eval.grid_choice "$out" "$cfg" | cut -d' ' -f2)
+    done
+  done
 }
 case $PART in
   search)
-    for cfg in "${TRAINED[@]}"; do
-      causaltraj sweep --configs "configs/ethucy/$cfg.yaml" --seeds 0 \
-        --axis model.init_args.optimizer.init_args.lr=0.001,0.002,0.004 \
-        --metrics minADE_20 minFDE_20 minADE_1 --out runs/zoo/search \
-        -- --data.root "$DATA/ethucy" --data.scene univ --data.window_stride 3
-    done
+    search runs/zoo/search configs/ethucy --metrics minADE_20 minFDE_20 minADE_1 \
+      -- --data.root "$DATA/ethucy" --data.scene univ --data.window_stride 3
+    ;;
+  search-apollo)
+    search runs/zoo/search_apollo configs/apolloscape --metrics WSADE WSFDE \
+      -- --data.root "$DATA/apolloscape/prediction_train" --data.window_stride 2
     ;;
   ethucy)
     E=(--axis data.scene=eth,hotel,univ,zara1,zara2 --test-overrides=--data.window_stride=1
@@ -43,10 +62,11 @@ case $PART in
       for cfg in gru gru_causal cslstm cslstm_causal causaltraj_host causaltraj; do
         # the plug-in pairs get seeds 3-4 as well (5 paired seeds), the rest 3 seeds
         [[ $seeds == "3 4" && $cfg != gru* && $cfg != cslstm* ]] && continue
+        lr=$(lr_of runs/zoo/search "$cfg")
         # shellcheck disable=SC2086
         causaltraj sweep --configs "configs/ethucy/$cfg.yaml" --seeds $seeds "${E[@]}" \
           --pairs causaltraj_host:causaltraj -- --data.root "$DATA/ethucy" --data.window_stride 3 \
-          --model.init_args.optimizer.init_args.lr "$(lr_of "$cfg")"
+          --model.init_args.optimizer.init_args.lr "$lr"
       done
     done
     ;;
@@ -59,15 +79,16 @@ case $PART in
     for seeds in "0 1 2" "3 4"; do
       for cfg in gru gru_causal cslstm cslstm_causal causaltraj_host causaltraj; do
         [[ $seeds == "3 4" && $cfg != gru* && $cfg != cslstm* ]] && continue
+        lr=$(lr_of runs/zoo/search_apollo "$cfg")
         # shellcheck disable=SC2086
         causaltraj sweep --configs "configs/apolloscape/$cfg.yaml" --seeds $seeds "${A[@]}" \
           --pairs causaltraj_host:causaltraj -- "${APOLLO[@]}" --data.window_stride 2 \
-          --model.init_args.optimizer.init_args.lr "$(lr_of "$cfg")"
+          --model.init_args.optimizer.init_args.lr "$lr"
       done
     done
     ;;
   *)
-    echo "usage: $0 search|ethucy|apollo [DATA_DIR] (got '$PART')" >&2
+    echo "usage: $0 search|search-apollo|ethucy|apollo [DATA_DIR] (got '$PART')" >&2
     exit 2
     ;;
 esac
