@@ -3,7 +3,7 @@
 # native model's variants D (no causal parts) and E (full, as configs/ethucy/causaltraj.yaml) trained on
 # one leave-one-scene-out split with a long budget
 # (40 epochs, early stopping patience 8, learning rate halved after 2 epochs without a better
-# val/minADE_20), then `causaltraj eval modes` on both splits. Seed 0; resumable (a finished model is
+# val/minADE_20), then `causaltraj eval modes` on both splits and `causaltraj eval gradients`. Seed 0; resumable (a finished model is
 # skipped). The native model is trained as its config builds it; pass the first version's decoder with
 # NATIVE_EXTRA="--model.init_args.model.init_args.score_trajectories false" and another OUT.
 # Usage: scripts/native_diagnosis.sh [DATA_DIR [SCENE [OUT]]]   (default: data/ethucy univ runs/diagnosis/ethucy_univ)
@@ -47,3 +47,11 @@ for split in val test; do
     --ckpt "$OUT/native_E/seed_0/checkpoints/best.ckpt" --name native_E --out "$OUT/modes_native_E_$split" \
     -- "${S[@]}" "${NATIVE_E[@]}"
 done
+# which loss part reaches which module group (20 training batches, the training windows)
+S=(--data.root "$DATA" --data.scene "$SCENE" --data.window_stride 3)
+causaltraj eval gradients --config configs/ethucy/gru.yaml --ckpt "$OUT/gru/seed_0/checkpoints/best.ckpt" \
+  --name gru --out "$OUT/gradients_gru" -- "${S[@]}"
+causaltraj eval gradients --config configs/ethucy/causaltraj.yaml --ckpt "$OUT/native_D/seed_0/checkpoints/best.ckpt" \
+  --name native_D --out "$OUT/gradients_native_D" -- "${S[@]}" "${NATIVE_D[@]}"
+causaltraj eval gradients --config configs/ethucy/causaltraj.yaml --ckpt "$OUT/native_E/seed_0/checkpoints/best.ckpt" \
+  --name native_E --out "$OUT/gradients_native_E" -- "${S[@]}" "${NATIVE_E[@]}"

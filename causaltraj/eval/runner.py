@@ -13,7 +13,9 @@ Sub-commands (each writes a markdown table and a CSV, atomically, under ``--out`
   by type, map and its attributes, BEV) is removed (:mod:`causaltraj.eval.sensitivity`);
 * ``modes``: whether a multimodal model ranks its right mode first — minADE_1 against minADE_K, the
   top mode's rank, the probability of the best mode, entropy and spread of the modes
-  (:mod:`causaltraj.eval.mode_diagnostics`).
+  (:mod:`causaltraj.eval.mode_diagnostics`);
+* ``gradients``: which part of the loss reaches which module group of a trained model, and whether
+  the regression and the mode score pull shared parameters apart (:mod:`causaltraj.eval.gradient_flow`).
 
 ``causaltraj eval SUBCOMMAND --help`` lists each one's options.
 """
@@ -31,6 +33,7 @@ SUBCOMMANDS: dict[str, str] = {
     "efficiency": "causaltraj.eval.efficiency",
     "sensitivity": "causaltraj.eval.sensitivity",
     "modes": "causaltraj.eval.mode_diagnostics",
+    "gradients": "causaltraj.eval.gradient_flow",
 }
 
 

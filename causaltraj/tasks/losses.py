@@ -99,6 +99,65 @@ class TrajectoryLoss(nn.Module):
         ``sample_weights`` (``B``, ≥ 0, optional) turn every batch mean of L0 and L_NLL into a
         weighted mean — the hook of the group-robust objectives (:mod:`causaltraj.tasks.group_objectives`).
         Without it the loss is exactly the unweighted one."""
+        parts = self._parts(pred, batch, sample_weights)
+        terms = {"l0": parts["l0"]}
+        if "laplace" in parts:
+            terms["nll"] = parts["laplace"] + parts["mode_ce"] if "mode_ce" in parts else parts["laplace"]
+        for name, value in parts.items():
+            if name not in ("l0", "laplace", "mode_ce"):
+                terms[name] = value
+        # summed in the order of the first version, so that training is bit-for-bit what it was
+        total = self._weighted(terms)
+        if "maneuver" in terms:
+            total = total + self.maneuver_weight * terms["maneuver"]
+        for name in pred.auxiliary_losses:
+            total = total + terms[name]
+        out = {k: v.detach() for k, v in terms.items()}
+        out["loss"] = total
+        return out
+
+    def _weighted(self, terms: dict[str, Tensor]) -> Tensor:
+        s = self.log_vars.clamp(-3.0, 3.0)
+        total = terms["l0"] * torch.exp(-s[0]) + s[0] if self.learnable_weights else terms["l0"]
+        if "nll" in terms:
+            total = total + (terms["nll"] * torch.exp(-s[1]) + s[1] if self.learnable_weights else terms["nll"])
+        elif self.learnable_weights:
+            total = total + 0.0 * s[1]  # keep λ_1 in the graph: DDP rejects parameters without gradients
+        return total
+
+    def contributions(
+        self,
+        pred: Prediction,
+        batch: SceneBatch,
+        sample_weights: Tensor | None = None,
+        parts: dict[str, Tensor] | None = None,
+    ) -> dict[str, Tensor]:
+        """The loss as a sum of named scalars, each with its graph (what a gradient-flow probe
+        differentiates one by one): ``l0`` (λ_0·L0), ``laplace`` and ``mode_ce`` (λ_1 times each
+        part of L_NLL: the best mode's Laplace NLL, the cross-entropy of the mode logits),
+        ``maneuver`` (its weight times L_man), each auxiliary loss, and ``weighting`` (s_0 + s_1 of
+        the learnable weights; absent without them). Their sum is :meth:`forward`'s ``loss``."""
+        parts = self._parts(pred, batch, sample_weights) if parts is None else parts
+        s = self.log_vars.clamp(-3.0, 3.0)
+        w0, w1 = (torch.exp(-s[0]), torch.exp(-s[1])) if self.learnable_weights else (1.0, 1.0)
+        out = {"l0": parts["l0"] * w0}
+        for name in ("laplace", "mode_ce"):
+            if name in parts:
+                out[name] = parts[name] * w1
+        if self.learnable_weights:
+            # s_1 stays in the graph without an NLL: DDP rejects parameters without gradients
+            out["weighting"] = s[0] + (s[1] if "laplace" in parts else 0.0 * s[1])
+        for name, value in parts.items():
+            if name == "maneuver":
+                out[name] = self.maneuver_weight * value
+            elif name not in ("l0", "laplace", "mode_ce"):
+                out[name] = value
+        return out
+
+    def _parts(self, pred: Prediction, batch: SceneBatch, sample_weights: Tensor | None) -> dict[str, Tensor]:
+        """Unweighted parts of the loss: ``l0``, ``laplace`` and ``mode_ce`` (with an NLL and
+        scales; ``mode_ce`` only with several modes), ``maneuver`` (labels and a positive weight),
+        then the auxiliary losses of ``pred``."""
         if batch.future is None or batch.future_mask is None:
             raise ValueError("TrajectoryLoss needs batch.future; this batch has no ground truth")
         target, mask = batch.future, batch.future_mask
@@ -122,17 +181,15 @@ class TrajectoryLoss(nn.Module):
         else:
             se = ((traj[arange, best] - target) ** 2).sum(-1)
             l0 = _step_mean(se, mask, sw)
-        terms = {"l0": l0}
+        parts = {"l0": l0}
         if self.nll and pred.scales is not None:
             scale = pred.scales[arange, best].clamp(min=self.scale_floor)  # B × T × 2
             err = (traj[arange, best] - target).abs()
             per_step = (torch.log(2 * scale) + err / scale).sum(-1) - 2 * math.log(2 * self.scale_floor)
-            nll = _step_mean(per_step, mask, sw)
+            parts["laplace"] = _step_mean(per_step, mask, sw)
             if pred.num_modes > 1:
                 ce = F.cross_entropy(pred.mode_logits, best, reduction="none" if sw is not None else "mean")
-                nll = nll + (ce if sw is None else _sample_mean(ce, sw))
-            terms["nll"] = nll
-        total = self._weighted(terms)
+                parts["mode_ce"] = ce if sw is None else _sample_mean(ce, sw)
         man = [
             c
             for c in (
@@ -142,20 +199,7 @@ class TrajectoryLoss(nn.Module):
             if c is not None
         ]
         if man and self.maneuver_weight > 0:
-            terms["maneuver"] = sum(man)
-            total = total + self.maneuver_weight * terms["maneuver"]
+            parts["maneuver"] = sum(man)
         for name, value in pred.auxiliary_losses.items():  # e.g. the backdoor's L_back
-            terms[name] = value
-            total = total + value
-        out = {k: v.detach() for k, v in terms.items()}
-        out["loss"] = total
-        return out
-
-    def _weighted(self, terms: dict[str, Tensor]) -> Tensor:
-        s = self.log_vars.clamp(-3.0, 3.0)
-        total = terms["l0"] * torch.exp(-s[0]) + s[0] if self.learnable_weights else terms["l0"]
-        if "nll" in terms:
-            total = total + (terms["nll"] * torch.exp(-s[1]) + s[1] if self.learnable_weights else terms["nll"])
-        elif self.learnable_weights:
-            total = total + 0.0 * s[1]  # keep λ_1 in the graph: DDP rejects parameters without gradients
-        return total
+            parts[name] = value
+        return parts

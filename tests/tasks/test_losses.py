@@ -85,3 +85,22 @@ def test_maneuver_mode_selection_supervises_the_labelled_maneuver_mode(synthetic
     batch = synthetic_batch.replace(lateral_maneuver=torch.full_like(lat, -1))  # no labels: winner-takes-all
     out = TrajectoryLoss(mode_selection="maneuver", learnable_weights=False, nll=False, maneuver_weight=0)(pred, batch)
     assert out["l0"] < 1e-5
+
+
+@pytest.mark.parametrize("learnable", [True, False])
+def test_contributions_sum_to_the_loss_and_split_the_nll(synthetic_batch, learnable):
+    pred = prediction_for(synthetic_batch)
+    pred.auxiliary_losses = {"back": torch.tensor(0.7, requires_grad=True)}
+    loss_fn = TrajectoryLoss(learnable_weights=learnable)
+    with torch.no_grad():
+        loss_fn.log_vars.copy_(torch.tensor([0.3, -0.4]))
+    out, parts = loss_fn(pred, synthetic_batch), loss_fn.contributions(pred, synthetic_batch)
+    assert float(sum(parts.values())) == pytest.approx(float(out["loss"]), rel=1e-6)
+    # independent computation of the mode cross-entropy: logits all 0 → log K, weighted by exp(-s1)
+    w1 = math.exp(0.4) if learnable else 1.0
+    assert float(parts["mode_ce"]) == pytest.approx(w1 * math.log(3), rel=1e-6)
+    assert float(parts["laplace"] + parts["mode_ce"]) == pytest.approx(w1 * float(out["nll"]), rel=1e-6)
+    assert ("weighting" in parts) == learnable and float(parts["back"]) == pytest.approx(0.7)
+    # each part keeps its graph: the cross-entropy reaches the logits and not the trajectories
+    g_traj, g_logits = torch.autograd.grad(parts["mode_ce"], [pred.trajectories, pred.mode_logits], allow_unused=True)
+    assert g_traj is None and g_logits.abs().sum() > 0
