@@ -86,7 +86,7 @@ class Method:
     map_blind: bool = False
 
 
-#: the plug-in as configs/synthetic/gru_causal.yaml set it before CausalWrapper v2 (zero
+#: the plug-in as configs/synthetic/gru_causal.yaml set it before CausalWrapper v2 (now gru_causal_v1.yaml) (zero
 #: counterfactual, context subtraction, diffusion strata of strength 0.2, squared-error L_back): every
 #: setting is pinned, so later changes of the defaults leave this method as it was
 PLUGIN_V1 = dict(
@@ -98,7 +98,7 @@ PLUGIN_V1 = dict(
 
 METHODS: dict[str, Method] = {
     "erm": Method("plain host, empirical risk"),
-    "plugin": Method("host + CausalWrapper as configs/synthetic/gru_causal.yaml", wrapper=PLUGIN_V1),
+    "plugin": Method("host + CausalWrapper as configs/synthetic/gru_causal_v1.yaml", wrapper=PLUGIN_V1),
     "reweight": Method("group reweighting by training-group frequencies", objective="reweight"),
     "group_dro": Method("online group DRO over the four groups", objective="group_dro"),
     "augment": Method("interventional augmentation: A resampled independently of C in training", augment=True),

@@ -1,6 +1,7 @@
-# The GRU of gru.yaml wrapped in CausalWrapper on Argoverse 2: diffusion backdoor over its map-polyline
-# tokens (3 strata), zero counterfactual on the target token, subtraction in context space (as
-# configs/nuscenes/gru_causal.yaml).
+# The GRU of gru.yaml on Argoverse 2, in CausalWrapper with the plug-in's default (docs/causal_plugin.md, "Verdict"): no backdoor
+# (no strata variant helped on both testbed pairs), the zero counterfactual on the target token
+# combined as the total direct effect — trained as the plain host, Y = Y_f − α·(Y_c − Ȳ_c) at inference
+# with α chosen on validation at every validation epoch (α = 0 is the host exactly).
 #   causaltraj fit     --config configs/argoverse2/gru_causal.yaml --data.root data/argoverse2
 #   causaltraj test    --config configs/argoverse2/gru_causal.yaml --data.root data/argoverse2 --ckpt_path runs/argoverse2/gru_causal/best.ckpt
 #   causaltraj predict --config configs/argoverse2/gru_causal.yaml --data.root data/argoverse2 --ckpt_path runs/argoverse2/gru_causal/best.ckpt
@@ -12,12 +13,8 @@ model:
       class_path: causaltraj.CausalWrapper
       init_args:
         host: {class_path: causaltraj.baselines.GRUPredictor, init_args: {future_steps: 60, agent_features: 8, map_features: 15}}
-        backdoor:
-          class_path: causaltraj.plugins.DiffusionBackdoor
-          init_args: {token_dim: 64, num_steps: 100, sample_steps: 2, strength: 0.2, num_layers: 1}
         counterfactual: zeros
-        n_strata: 3
-        combine: context
+        combine: tde
     eval_modes: [1, 6]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.001, weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 10, gamma: 0.5}}

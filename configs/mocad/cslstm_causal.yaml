@@ -1,5 +1,5 @@
-# CS-LSTM wrapped in CausalWrapper: no map tokens, so the zero counterfactual with a learned
-# combination, on MoCAD (CS-LSTM-layout TrainSet/ValSet/TestSet.mat, as its authors' loaders read
+# CS-LSTM wrapped in CausalWrapper: no map tokens, so the zero counterfactual combined as the total
+# direct effect (α on validation; α = 0 is CS-LSTM exactly), on MoCAD (CS-LSTM-layout TrainSet/ValSet/TestSet.mat, as its authors' loaders read
 # it).
 # L0 = MSE of the scored mode (RMSE protocol); test/RMSE_1s ... RMSE_5s; maneuver_selection says which
 # maneuver's trajectory is scored (predicted argmax as CS-LSTM, or ground_truth as BAT/HLTP). docs/highway.md.
@@ -11,7 +11,7 @@ model:
   init_args:
     model:
       class_path: causaltraj.CausalWrapper
-      init_args: {host: {class_path: causaltraj.baselines.CSLSTM}, combine: learned}
+      init_args: {host: {class_path: causaltraj.baselines.CSLSTM}, combine: tde}
     loss: {class_path: causaltraj.tasks.TrajectoryLoss, init_args: {l0: mse, mode_selection: maneuver}}
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}

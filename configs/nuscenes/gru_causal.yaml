@@ -1,6 +1,7 @@
-# The GRU of gru.yaml wrapped in CausalWrapper on the nuScenes prediction challenge: diffusion
-# backdoor over its lane-segment tokens (3 strata), zero counterfactual on the target token,
-# subtraction in context space (as configs/synthetic/gru_causal.yaml).
+# The GRU of gru.yaml on the nuScenes prediction challenge, in CausalWrapper with the plug-in's default (docs/causal_plugin.md, "Verdict"): no backdoor
+# (no strata variant helped on both testbed pairs), the zero counterfactual on the target token
+# combined as the total direct effect — trained as the plain host, Y = Y_f − α·(Y_c − Ȳ_c) at inference
+# with α chosen on validation at every validation epoch (α = 0 is the host exactly).
 #   causaltraj fit     --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes
 #   causaltraj test    --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru_causal/best.ckpt
 #   causaltraj predict --config configs/nuscenes/gru_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/gru_causal/best.ckpt
@@ -16,11 +17,7 @@ model:
         host:
           class_path: causaltraj.baselines.GRUPredictor
           init_args: {num_modes: 10, agent_features: 9, map_features: 7}
-        backdoor:
-          class_path: causaltraj.plugins.DiffusionBackdoor
-          init_args: {token_dim: 64, sample_steps: 2, num_layers: 1}
-        n_strata: 3
-        combine: context
+        combine: tde
     optimizer: {class_path: torch.optim.AdamW, init_args: {weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 10, gamma: 0.5}}
 data:

@@ -1,6 +1,7 @@
-# The PGP of pgp.yaml wrapped in CausalWrapper on the nuScenes prediction challenge: diffusion backdoor
-# over its lane-node encodings (3 strata, traversals shared), zero counterfactual on the target encoding
-# (node encodings, traversals and z kept), subtraction on the per-traversal decoder context.
+# The PGP of pgp.yaml in CausalWrapper on the nuScenes prediction challenge, with the plug-in's default
+# (docs/causal_plugin.md, "Verdict"): no backdoor, the zero counterfactual on the target encoding (node
+# encodings, traversals and z kept) combined as the total direct effect — trained as plain PGP,
+# Y = Y_f − α·(Y_c − Ȳ_c) at inference with α chosen on validation (α = 0 is PGP exactly).
 #   causaltraj fit     --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes
 #   causaltraj test    --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp_causal/best.ckpt
 #   causaltraj predict --config configs/nuscenes/pgp_causal.yaml --data.dataroot /data/sets/nuscenes --ckpt_path runs/nuscenes/pgp_causal/best.ckpt
@@ -15,11 +16,7 @@ model:
         host:
           class_path: causaltraj.baselines.pgp.PGP
           init_args: {agent_features: 9, map_features: 7, horizon: 15}
-        backdoor:
-          class_path: causaltraj.plugins.DiffusionBackdoor
-          init_args: {token_dim: 32, sample_steps: 2, num_layers: 1}
-        n_strata: 3
-        combine: context
+        combine: tde
     optimizer: {class_path: torch.optim.AdamW, init_args: {weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 10, gamma: 0.5}}
 data:

@@ -1,5 +1,6 @@
 # CS-LSTM of cslstm.yaml wrapped in CausalWrapper. CS-LSTM encodes no map, so there is nothing for the
-# diffusion backdoor to stratify: the wrapper applies the zero counterfactual with a learned combination.
+# diffusion backdoor to stratify: the zero counterfactual combined as the total direct effect (α chosen
+# on validation at every validation epoch; α = 0 is CS-LSTM exactly), the plug-in's default.
 #   causaltraj fit  --config configs/synthetic/cslstm_causal.yaml
 #   causaltraj test --config configs/synthetic/cslstm_causal.yaml --ckpt_path runs/synthetic/cslstm_causal/best.ckpt --data.test_split shifted
 model:
@@ -9,7 +10,7 @@ model:
       class_path: causaltraj.CausalWrapper
       init_args:
         host: {class_path: causaltraj.baselines.CSLSTM, init_args: {future_steps: 12, num_longitudinal: 3}}
-        combine: learned
+        combine: tde
     loss: {class_path: causaltraj.tasks.TrajectoryLoss, init_args: {mode_selection: maneuver}}
     eval_modes: [1, 5]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}

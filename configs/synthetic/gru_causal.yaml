@@ -1,5 +1,7 @@
-# The GRU of gru.yaml wrapped in CausalWrapper: diffusion backdoor over its map tokens (3 strata),
-# zero counterfactual on the target token, subtraction in context space.
+# The GRU of gru.yaml in CausalWrapper with the plug-in's default (docs/causal_plugin.md, "Verdict"): no backdoor
+# (no strata variant helped on both testbed pairs), the zero counterfactual on the target token
+# combined as the total direct effect — trained as the plain host, Y = Y_f − α·(Y_c − Ȳ_c) at inference
+# with α chosen on validation at every validation epoch (α = 0 is the host exactly).
 #   causaltraj fit  --config configs/synthetic/gru_causal.yaml
 #   causaltraj test --config configs/synthetic/gru_causal.yaml --ckpt_path runs/synthetic/gru_causal/best.ckpt --data.test_split shifted
 model:
@@ -9,11 +11,7 @@ model:
       class_path: causaltraj.CausalWrapper
       init_args:
         host: {class_path: causaltraj.baselines.GRUPredictor}
-        backdoor:
-          class_path: causaltraj.plugins.DiffusionBackdoor
-          init_args: {token_dim: 64, sample_steps: 2, num_layers: 1}
-        n_strata: 3
-        combine: context
+        combine: tde
     eval_modes: [1, 5]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}

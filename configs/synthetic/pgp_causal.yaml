@@ -1,6 +1,7 @@
-# The PGP of pgp.yaml wrapped in CausalWrapper: diffusion backdoor over its lane-node encodings (3 strata;
-# the traversals are sampled once from the factual policy and shared), zero counterfactual on the target
-# encoding (node encodings, traversals and z kept), subtraction on the per-traversal decoder context.
+# The PGP of pgp.yaml in CausalWrapper with the plug-in's default (docs/causal_plugin.md, "Verdict"): no backdoor
+# (no strata variant helped on both testbed pairs), the zero counterfactual on the target token
+# combined as the total direct effect — trained as the plain host, Y = Y_f − α·(Y_c − Ȳ_c) at inference
+# with α chosen on validation at every validation epoch (α = 0 is the host exactly).
 #   causaltraj fit  --config configs/synthetic/pgp_causal.yaml
 #   causaltraj test --config configs/synthetic/pgp_causal.yaml --ckpt_path runs/synthetic/pgp_causal/best.ckpt --data.test_split shifted
 model:
@@ -10,11 +11,7 @@ model:
       class_path: causaltraj.CausalWrapper
       init_args:
         host: {class_path: causaltraj.baselines.pgp.PGP, init_args: {num_samples: 100, horizon: 8}}
-        backdoor:
-          class_path: causaltraj.plugins.DiffusionBackdoor
-          init_args: {token_dim: 32, sample_steps: 2, num_layers: 1}
-        n_strata: 3
-        combine: context
+        combine: tde
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.StepLR, init_args: {step_size: 4, gamma: 0.5}}
 data: {class_path: causaltraj.data.SyntheticDataModule}

@@ -16,7 +16,7 @@ def test_bench_reports_ratios_against_the_gru_in_one_process(capsys):
             [
                 "bench",
                 "--config",
-                str(CONFIGS / "gru_causal.yaml"),
+                str(CONFIGS / "gru_causal_v1.yaml"),  # its diffusion backdoor adds parameters
                 "--batch-size",
                 "8",
                 "--repeats",

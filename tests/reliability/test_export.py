@@ -51,7 +51,7 @@ def _json(capsys) -> dict:
 
 
 def test_adapter_reproduces_the_model_and_varies_with_the_noise():
-    model, (batch, _) = _model_and_batches(str(CONFIGS / "gru_causal.yaml"), [])
+    model, (batch, _) = _model_and_batches(str(CONFIGS / "gru_causal_v1.yaml"), [])  # strata: a noise input
     pred, noise = _pytorch(model, batch, 0)
     flat = FlatPredictor(model, input_names(batch), with_scales=True)
     assert flat.all_input_names[-1] == "noise" and "future" not in flat.all_input_names
@@ -101,7 +101,7 @@ def test_torchscript_export_of_the_native_model_matches_pytorch(tmp_path, capsys
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["causaltraj", "gru_causal"])
+@pytest.mark.parametrize("name", ["causaltraj", "gru_causal", "gru_causal_v1"])
 def test_onnx_export_of_trained_native_and_wrapped_models_matches_pytorch(tmp_path, capsys, monkeypatch, name):
     import onnxruntime as ort
 

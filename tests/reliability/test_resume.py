@@ -6,7 +6,7 @@
   runs in the same order in both runs: the training permutation of epoch e is seeded by seed + e
   (``ResumableDataLoader`` skips the batches already seen), the optimizer, scheduler and loop state
   come from the checkpoint, and ``RNGStateCheckpoint`` restores the global random state before the
-  first resumed batch (the diffusion backdoor of gru_causal draws noise in every training step).
+  first resumed batch (the diffusion backdoor of gru_causal_v1 draws noise in every training step).
   Multi-threaded or GPU kernels may reduce in a different order; there compare with rtol ~1e-5.
 * A truncated checkpoint is reported naming the file, never loaded.
 """
@@ -30,9 +30,9 @@ from causaltraj.io import AtomicCheckpointIO, CorruptFileError
 from causaltraj.tasks import TrajectoryTask
 from tests.reliability.cli_runs import CONFIGS, command, env, last_with, logged_metrics, run_cli
 
-CONFIG = str(CONFIGS / "gru_causal.yaml")
+CONFIG = str(CONFIGS / "gru_causal_v1.yaml")  # its diffusion strata draw noise in every step
 #: the checkpoints folder of the first run in a working directory
-CKPTS = Path("runs") / "synthetic" / "gru_causal" / "version_0" / "checkpoints"
+CKPTS = Path("runs") / "synthetic" / "gru_causal_v1" / "version_0" / "checkpoints"
 SMALL = [
     "--data.num_train",
     "64",
@@ -87,7 +87,7 @@ def test_same_seed_gives_identical_metrics(tmp_path, monkeypatch):
         monkeypatch.chdir(run)
         args = ["--config", CONFIG, *SMALL, "--trainer.max_epochs", "1"]
         assert main(["fit", *args]) == 0
-        ckpt = run / "runs" / "synthetic" / "gru_causal" / "last.ckpt"
+        ckpt = run / "runs" / "synthetic" / "gru_causal_v1" / "last.ckpt"
         assert main(["test", *args, "--ckpt_path", str(ckpt)]) == 0
         results.append(last_with(logged_metrics(run / "runs"), "test/minADE_5"))
     assert results[0] == results[1]

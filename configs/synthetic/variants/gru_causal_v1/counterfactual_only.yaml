@@ -1,4 +1,4 @@
-# gru_causal.yaml without the backdoor: the zero counterfactual and subtraction only.
+# gru_causal_v1.yaml without the backdoor: the zero counterfactual and subtraction only.
 model:
   init_args:
     model:

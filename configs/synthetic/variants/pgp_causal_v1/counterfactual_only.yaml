@@ -1,4 +1,4 @@
-# pgp_causal.yaml without the backdoor: the zero counterfactual on the target encoding and subtraction
+# pgp_causal_v1.yaml without the backdoor: the zero counterfactual on the target encoding and subtraction
 # on the per-traversal context only.
 model:
   init_args:

@@ -1,6 +1,0 @@
-# gru_causal.yaml without the counterfactual: diffusion backdoor strata averaged, no subtraction.
-model:
-  init_args:
-    model:
-      init_args:
-        counterfactual: null

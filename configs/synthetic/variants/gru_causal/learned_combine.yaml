@@ -1,6 +1,0 @@
-# gru_causal.yaml with the learned combination Ỹ − Ỹ_c + MLP([Ỹ, Ỹ_c]) instead of plain subtraction.
-model:
-  init_args:
-    model:
-      init_args:
-        combine: learned
