@@ -11,8 +11,11 @@
 #   search-apollo  the same on ApolloScape's validation sequences (runs/zoo/search_apollo; the
 #            apollo tables use its choice)
 #   ethucy   every model (± the plug-in) on the five leave-one-scene-out splits, seeds 0-2 (0-4 for the
-#            plug-in pairs), each at its chosen learning rate (LR_<CONFIG>, e.g. LR_GRU=0.001, overrides
-#            the search's choice; without either the run stops and says so)
+#            plug-in pairs; the `*_causal` TDE wrappers are not trained again — a TDE wrapper trains
+#            exactly as its host — but evaluated on their host run's weights with α chosen on
+#            validation, `causaltraj sweep --tde-from`), each at its chosen learning rate
+#            (LR_<CONFIG>, e.g. LR_GRU=0.001, overrides the search's choice; without either the run
+#            stops and says so)
 #   apollo   the same on ApolloScape's file splits
 #
 # Budgets are the configs' own: at most 60 epochs, early stopping with patience 8 on the validation
@@ -63,8 +66,11 @@ case $PART in
         # the plug-in pairs get seeds 3-4 as well (5 paired seeds), the rest 3 seeds
         [[ $seeds == "3 4" && $cfg != gru* && $cfg != cslstm* ]] && continue
         lr=$(lr_of runs/zoo/search "$cfg")
+        # a TDE wrapper trains exactly as its host: evaluated on the host run's weights, α on validation
+        from=()
+        [[ $cfg == *_causal ]] && from=(--tde-from "${cfg%_causal}")
         # shellcheck disable=SC2086
-        causaltraj sweep --configs "configs/ethucy/$cfg.yaml" --seeds $seeds "${E[@]}" \
+        causaltraj sweep --configs "configs/ethucy/$cfg.yaml" --seeds $seeds "${E[@]}" "${from[@]}" \
           --pairs causaltraj_host:causaltraj -- --data.root "$DATA/ethucy" --data.window_stride 3 \
           --model.init_args.optimizer.init_args.lr "$lr"
       done
@@ -80,8 +86,10 @@ case $PART in
       for cfg in gru gru_causal cslstm cslstm_causal causaltraj_host causaltraj; do
         [[ $seeds == "3 4" && $cfg != gru* && $cfg != cslstm* ]] && continue
         lr=$(lr_of runs/zoo/search_apollo "$cfg")
+        from=()
+        [[ $cfg == *_causal ]] && from=(--tde-from "${cfg%_causal}")
         # shellcheck disable=SC2086
-        causaltraj sweep --configs "configs/apolloscape/$cfg.yaml" --seeds $seeds "${A[@]}" \
+        causaltraj sweep --configs "configs/apolloscape/$cfg.yaml" --seeds $seeds "${A[@]}" "${from[@]}" \
           --pairs causaltraj_host:causaltraj -- "${APOLLO[@]}" --data.window_stride 2 \
           --model.init_args.optimizer.init_args.lr "$lr"
       done

@@ -24,6 +24,11 @@ choose learning rates and sizes on that column, never on the test metrics; the `
 quoting) and ``OUT/summary.md`` (mean ± sample
 standard deviation over seeds per config and axis value, plus the average over axis values, plus
 paired differences), both written atomically.
+
+``--tde-from BASE`` does not train the configs: each must be a ``CausalWrapper`` with ``combine:
+tde`` around BASE's model, which trains exactly as BASE does, so each run loads the finished BASE
+run of the same axis value and seed (in the same ``--out``), calibrates α on validation and tests
+(:mod:`causaltraj.experiment.tde_from_host`); its record names the run whose weights it used.
 Paired differences compare two configs run by run — the same seed and axis value — which removes
 the spread that seeds and scenes share (``X`` against ``X_causal`` automatically, other pairs with
 ``--pairs BASE:OTHER``): mean and standard deviation of ``OTHER − BASE``, how many pairs ``OTHER``
@@ -44,6 +49,7 @@ from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
 from causaltraj.experiment.record import RunRecord, code_commit, load_records
+from causaltraj.experiment.tde_from_host import tde_from_host
 from causaltraj.tool_args import ToolParser
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -254,6 +260,14 @@ def main(argv: Sequence[str]) -> int:
         metavar="BASE:OTHER",
         help="config pairs to compare run by run, besides every X / X_causal pair",
     )
+    parser.add_argument(
+        "--tde-from",
+        default=None,
+        metavar="BASE",
+        help="evaluate the configs (TDE wrappers of BASE's model) on the finished BASE runs' weights in OUT, "
+        "same axis value and seed, with α calibrated on validation, instead of training them "
+        "(a TDE wrapper trains exactly as its host)",
+    )
     parser.add_argument("--out", default="runs/sweep")
     args = parser.parse_args(argv)
     pairs: list[tuple[str, str]] = []
@@ -276,7 +290,18 @@ def main(argv: Sequence[str]) -> int:
             for seed in args.seeds:
                 folder = out / Path(config).stem / (re.sub(r"[^\w.-]", "_", value) or "all") / f"seed{seed}"
                 overrides = common + ([f"--{axis_name}={value}"] if axis_name else [])
-                run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value)
+                if args.tde_from is None:
+                    run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value)
+                    continue
+                host_file = out / args.tde_from / folder.parent.name / folder.name / "result.json"
+                if not host_file.is_file():
+                    parser.error(
+                        f"--tde-from {args.tde_from}: no finished run {host_file} (axis {value!r}, seed {seed}); "
+                        "run the host's sweep into the same --out first"
+                    )
+                tde_from_host(
+                    cfg, seed, folder, overrides, test_overrides, RunRecord.load(host_file), value, commit=_COMMIT
+                )
     # the tables cover every finished run under OUT, so several sweep calls can share one folder
     records = load_records(sorted(out.glob("*/*/seed*/result.json")))
     names = args.metrics

@@ -55,7 +55,9 @@ class RunRecord:
     checkpoint tested), ``val_monitor`` and ``val_score`` (the validation metric that chose that
     checkpoint and its value there: what a choice of learning rate or size may look at), ``folder``
     (the run's folder), ``resumed`` (the fit continued from
-    ``last.ckpt``), ``commit`` (of the code that ran), ``error`` (one line, for a failed run).
+    ``last.ckpt``), ``commit`` (of the code that ran), ``error`` (one line, for a failed run),
+    ``weights_from`` (the folder of the run whose trained weights this one reuses, e.g. a TDE
+    wrapper evaluated on its host's checkpoint) and ``tde_alpha`` (the α its calibration chose).
     """
 
     name: str
@@ -79,6 +81,8 @@ class RunRecord:
     resumed: bool = False
     commit: str | None = None
     error: str | None = None
+    weights_from: str | None = None
+    tde_alpha: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (every field)."""

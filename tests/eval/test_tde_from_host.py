@@ -1,0 +1,78 @@
+"""A TDE wrapper evaluated on its host's weights (``causaltraj sweep --tde-from``), and the premise
+that makes it exact: a TDE-wrapped config trains bit for bit as its host."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from causaltraj.cli import main
+from causaltraj.eval.sweep import main as sweep
+from causaltraj.experiment.tde_from_host import host_state_for_wrapper
+from tests.quick_fit import quick_fit_args
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+TINY = quick_fit_args(48, 16, 16, train_batches=2, val_batches=1, epochs=2, progress_bar=None)
+
+
+def test_a_tde_wrapped_config_trains_exactly_as_its_host(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for name in ("gru", "gru_causal"):
+        assert main(["fit", "--config", str(CONFIGS / f"{name}.yaml"), *TINY, "--run_name", name]) == 0
+    host, wrapped = (
+        torch.load(next((tmp_path / "runs").rglob(f"{n}/checkpoints/last.ckpt")), weights_only=True)["state_dict"]
+        for n in ("gru", "gru_causal")
+    )
+    moved = host_state_for_wrapper(host, "gru")
+    model_keys = [k for k in moved if k.startswith("model.")]
+    assert model_keys and all(torch.equal(moved[k], wrapped[k]) for k in model_keys)
+
+
+def _sweep(out: Path, config: str, *extra: str, seeds: tuple[str, ...] = ("0",)) -> int:
+    return sweep(["--configs", str(CONFIGS / config), "--seeds", *seeds, "--out", str(out), *extra, "--", *TINY])
+
+
+def test_sweep_tde_from_reuses_the_host_weights(tmp_path):
+    out = tmp_path / "sweep"
+    assert _sweep(out, "gru.yaml", seeds=("0", "1")) == 0
+    assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru", seeds=("0", "1")) == 0
+    host = json.loads((out / "gru" / "all" / "seed0" / "result.json").read_text())
+    got = json.loads((out / "gru_causal" / "all" / "seed0" / "result.json").read_text())
+    assert got["weights_from"] == host["folder"] and got["epochs"] == host["epochs"]
+    assert got["tde_alpha"] is not None and got["val_monitor"] and got["val_score"] is not None
+    assert (out / "gru_causal" / "all" / "seed0" / "checkpoints" / "tde.ckpt").is_file()
+    assert "| gru_causal − gru | minADE_5 | 2 |" in (out / "summary.md").read_text()  # paired as any X / X_causal
+    # α fixed at 0: the wrapper is its host, so every test metric equals the host run's
+    zero = tmp_path / "zero"
+    assert _sweep(zero, "gru.yaml") == 0
+    args = ["--configs", str(CONFIGS / "gru_causal.yaml"), "--seeds", "0", "--out", str(zero), "--tde-from", "gru"]
+    assert sweep([*args, "--", *TINY, "--model.init_args.tde_alphas", "[0.0]"]) == 0
+    at_zero = json.loads((zero / "gru_causal" / "all" / "seed0" / "result.json").read_text())
+    host0 = json.loads((zero / "gru" / "all" / "seed0" / "result.json").read_text())
+    assert at_zero["tde_alpha"] == 0.0 and at_zero["metrics"] == host0["metrics"]
+
+
+def test_tde_from_refuses_what_it_cannot_reuse(tmp_path):
+    out = tmp_path / "sweep"
+    with pytest.raises(SystemExit):  # no finished host run
+        _sweep(out, "gru_causal.yaml", "--tde-from", "gru")
+    assert _sweep(out, "gru.yaml") == 0
+    with pytest.raises(ValueError, match="combine: tde"):  # the first version is not a TDE wrapper
+        _sweep(out, "gru_causal_v1.yaml", "--tde-from", "gru")
+    import shutil
+
+    shutil.copytree(out / "gru", out / "cslstm")  # "cslstm" runs that hold a GRU's weights
+    with pytest.raises(ValueError, match="does not fit the host"):
+        _sweep(out, "cslstm_causal.yaml", "--tde-from", "cslstm")
+
+
+def test_a_wrapped_checkpoint_is_not_taken_for_a_host():
+    with pytest.raises(ValueError, match="wrapped model"):
+        host_state_for_wrapper({"model.host.w": torch.zeros(1)}, "x.ckpt")
+    assert set(host_state_for_wrapper({"model.w": torch.zeros(1), "loss_fn.log_vars": torch.zeros(2)}, "x")) == {
+        "model.host.w",
+        "loss_fn.log_vars",
+    }
