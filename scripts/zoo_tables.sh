@@ -17,14 +17,15 @@
 #            (LR_<CONFIG>, e.g. LR_GRU=0.001, overrides the search's choice; without either the run
 #            stops and says so)
 #   apollo   the same on ApolloScape's file splits
+#   ablation the native model's variants B and C on ETH/UCY univ, seeds 0-2 (D and E are in the tables)
 #
 # Budgets are the configs' own: at most 60 epochs, early stopping with patience 8 on the validation
 # metric, learning rate halved after 2 epochs without a better one. Resumable (a finished run is
 # skipped, an interrupted one continues from last.ckpt); one torch thread per run.
-# Usage: scripts/zoo_tables.sh [search|search-apollo|ethucy|apollo] [DATA_DIR]   (DATA_DIR holds ethucy/ and apolloscape/)
+# Usage: scripts/zoo_tables.sh [search|search-apollo|ethucy|apollo|ablation] [DATA_DIR]   (DATA_DIR holds ethucy/ and apolloscape/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PART=${1:?usage: $0 search|search-apollo|ethucy|apollo [DATA_DIR]}
+PART=${1:?usage: $0 search|search-apollo|ethucy|apollo|ablation [DATA_DIR]}
 DATA=${2:-data}
 export OMP_NUM_THREADS=1
 TRAINED=(gru cslstm causaltraj_host causaltraj)
@@ -95,8 +96,19 @@ case $PART in
       done
     done
     ;;
+  ablation)
+    # the native model's components at convergence on one split (univ held out), seeds 0-2: B (one
+    # progressive stage) and C (no dual-scale fusion); A is E here (no BEV on ETH/UCY), and D / E are the
+    # tables' causaltraj_host / causaltraj runs of the same split and seeds (the same runs: same config,
+    # overrides and seed)
+    lr=$(lr_of runs/zoo/search causaltraj)
+    causaltraj sweep --configs configs/ethucy/causaltraj.yaml --seeds 0 1 2 \
+      --axis model.init_args.model.init_args.variant=B,C --test-overrides=--data.window_stride=1 \
+      --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 --out runs/zoo/ablation_ethucy \
+      -- --data.root "$DATA/ethucy" --data.scene univ --data.window_stride 3 --model.init_args.optimizer.init_args.lr "$lr"
+    ;;
   *)
-    echo "usage: $0 search|search-apollo|ethucy|apollo [DATA_DIR] (got '$PART')" >&2
+    echo "usage: $0 search|search-apollo|ethucy|apollo|ablation [DATA_DIR] (got '$PART')" >&2
     exit 2
     ;;
 esac
