@@ -29,7 +29,8 @@ from causaltraj.experiment.record import RunRecord
 @dataclass
 class FitResult:
     """What :func:`fit_or_resume` did: the ``checkpoint`` to test (the best one, or the given one;
-    ``None``: the weights in memory), wall ``seconds`` of the fit, whether it ``resumed`` from
+    ``None``: the weights in memory), wall ``seconds`` of the fit (of every process that trained it,
+    for a resumed fit of a task that keeps the time in its checkpoints), whether it ``resumed`` from
     ``last.ckpt``, and the ``epochs`` trained (``None`` when nothing was trained)."""
 
     checkpoint: str | None
@@ -61,7 +62,11 @@ def fit_or_resume(
     )
     trainer.fit(exp.task, datamodule=exp.datamodule, ckpt_path="last" if resumed else None)
     best = getattr(trainer.checkpoint_callback, "best_model_path", None) or None
-    return FitResult(best, time.perf_counter() - start, resumed, int(trainer.current_epoch))
+    # a resumed fit: the task adds the time stored in the checkpoint to this process's time
+    seconds = getattr(exp.task, "fit_seconds", None) if resumed else None
+    return FitResult(
+        best, time.perf_counter() - start if seconds is None else seconds, resumed, int(trainer.current_epoch)
+    )
 
 
 def test_metrics(

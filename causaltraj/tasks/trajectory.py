@@ -8,6 +8,7 @@ process's batch), ``train/loss_epoch`` (all processes), ``val/minADE_5``, ``test
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Iterable, Iterator, Sequence
 
 import lightning.pytorch as pl
@@ -21,6 +22,9 @@ from torchmetrics import Metric, MetricCollection
 from causaltraj.data.batch import Prediction, SceneBatch
 from causaltraj.metrics import MinADE, MinFDE, MissRate
 from causaltraj.tasks.losses import TrajectoryLoss
+
+#: the checkpoint entry that holds :attr:`TrajectoryTask.fit_seconds`
+FIT_SECONDS_KEY = "causaltraj_fit_seconds"
 
 
 def _built_by_cli() -> bool:
@@ -115,8 +119,29 @@ class TrajectoryTask(pl.LightningModule):
         self._guard_pending = False
         #: the guard's last report, ``{group: {"host": m, "wrapped": m, "vanished": bool}}``
         self.sensitivity_report: dict | None = None
+        # wall seconds of fitting before this process (restored from a resumed checkpoint) and the
+        # clock of this process's fit: see fit_seconds
+        self._fit_seconds_before, self._fit_clock = 0.0, None
+
+    @property
+    def fit_seconds(self) -> float:
+        """Wall seconds spent fitting this model so far, over every process that trained it: a fit
+        resumed from a checkpoint adds its own time to the time stored in that checkpoint (so a run
+        interrupted and continued reports its whole training time, not the last part)."""
+        running = 0.0 if self._fit_clock is None else time.perf_counter() - self._fit_clock
+        return self._fit_seconds_before + running
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint[FIT_SECONDS_KEY] = self.fit_seconds
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self._fit_seconds_before = float(checkpoint.get(FIT_SECONDS_KEY, 0.0))
+
+    def on_fit_end(self) -> None:
+        self._fit_seconds_before, self._fit_clock = self.fit_seconds, None
 
     def on_fit_start(self) -> None:
+        self._fit_clock = time.perf_counter()
         # only when a fit starts afresh: a resumed run (ckpt_path) already has its own weights, and
         # validate/test/predict never need the step-1 file
         if self.init_weights is not None and self.trainer.ckpt_path is None:

@@ -65,10 +65,24 @@ def test_interrupted_run_resumes_from_last_checkpoint(tmp_path):
     result = out / "gru" / "all" / "seed0" / "result.json"
     assert json.loads(result.read_text())["resumed"] is False
     result.unlink()  # as if the process died after the last checkpoint was written
+    import torch
+
+    from causaltraj.io import AtomicCheckpointIO
+    from causaltraj.tasks.trajectory import FIT_SECONDS_KEY
+
+    last = out / "gru" / "all" / "seed0" / "checkpoints" / "last.ckpt"
+    checkpoint = torch.load(last, weights_only=True)
+    assert checkpoint[FIT_SECONDS_KEY] > 0
+    # as if the first process had trained for 1000 s: the resumed record must include that time
+    checkpoint[FIT_SECONDS_KEY] = stored = 1000.0
+    AtomicCheckpointIO().save_checkpoint(checkpoint, last)
     assert main([*args, "--trainer.max_epochs", "2"]) == 0
     record = json.loads(result.read_text())
     assert record["resumed"] is True and record["epochs"] == 2
     assert record["val_score"] is not None  # the checkpoint callback's best score survives the resume
+    # the fit time covers both processes: the first one's, stored in its checkpoint, and this one's
+    assert stored < record["fit_seconds"] < stored + 600
+    assert torch.load(last, weights_only=True)[FIT_SECONDS_KEY] > stored
 
 
 def test_summary_averages_over_the_axis_per_seed():
