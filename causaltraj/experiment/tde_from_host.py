@@ -75,7 +75,7 @@ def tde_from_host(
                 f"{config}: --tde-from needs a CausalWrapper with combine: tde and a counterfactual "
                 f"(got combine={getattr(model, 'combine', None)!r}); train it instead"
             )
-        if not task._calibrates_tde():
+        if not task.calibrates_tde():
             raise ValueError(f"{config}: its task does not calibrate α (tde_calibration is off)")
         if model.counterfactual.strategy == "mean_history":
             # its X_c is a running mean the wrapped fit accumulates: a host's run does not hold it

@@ -299,7 +299,9 @@ class TrajectoryTask(pl.LightningModule):
         self.log_dict(values, prog_bar=False)
         metrics.reset()
 
-    def _calibrates_tde(self) -> bool:
+    def calibrates_tde(self) -> bool:
+        """Whether validation calibrates α: calibration on, and the model a TDE wrapper with a
+        counterfactual."""
         model = self.model
         return (
             self.tde_calibration
@@ -309,7 +311,7 @@ class TrajectoryTask(pl.LightningModule):
         )
 
     def on_validation_epoch_start(self) -> None:
-        if self.trainer.sanity_checking or not self._calibrates_tde():
+        if self.trainer.sanity_checking or not self.calibrates_tde():
             return
         loaders = self.trainer.val_dataloaders
         loader = loaders[0] if isinstance(loaders, (list, tuple)) else loaders
@@ -327,7 +329,7 @@ class TrajectoryTask(pl.LightningModule):
         self.tde_scores = scores
 
     def on_validation_epoch_end(self) -> None:
-        if self.tde_scores is not None and self._calibrates_tde():
+        if self.tde_scores is not None and self.calibrates_tde():
             self.log("val/tde_alpha", float(self.model.tde_alpha), sync_dist=True)
         self._log_epoch(self.val_metrics)
 
