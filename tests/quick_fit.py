@@ -27,3 +27,16 @@ def quick_fit_args(
     if progress_bar is not None:
         args += ["--trainer.enable_progress_bar", str(progress_bar).lower()]
     return args
+
+
+def quick_checkpoint(tmp_path, config: str, quick: list[str], run_name: str = "m"):
+    """Fit the synthetic ``config`` (a file name in configs/synthetic/) with ``quick`` in
+    ``tmp_path`` (the working directory must be ``tmp_path``) and return its config path and the
+    path of a checkpoint it wrote."""
+    from pathlib import Path
+
+    from causaltraj.cli import main
+
+    path = str(Path(__file__).resolve().parents[1] / "configs" / "synthetic" / config)
+    assert main(["fit", "--config", path, *quick, "--run_name", run_name]) == 0
+    return path, next((Path(tmp_path) / "runs").rglob(f"{run_name}/checkpoints/*.ckpt"))

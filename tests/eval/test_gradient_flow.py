@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import torch
 
@@ -77,13 +75,11 @@ def test_norms_and_cosine_equal_backward_of_each_part(synthetic_dataset):
 
 
 def test_eval_gradients_runs_on_a_trained_checkpoint(tmp_path, monkeypatch):
-    from tests.quick_fit import quick_fit_args
+    from tests.quick_fit import quick_checkpoint, quick_fit_args
 
     monkeypatch.chdir(tmp_path)
-    config = str(Path(__file__).resolve().parents[2] / "configs" / "synthetic" / "causaltraj.yaml")
     quick = quick_fit_args(64, 32, 32, val_batches=1)
-    assert main(["fit", "--config", config, *quick, "--run_name", "m"]) == 0
-    ckpt = next((tmp_path / "runs").rglob("m/checkpoints/*.ckpt"))
+    config, ckpt = quick_checkpoint(tmp_path, "causaltraj.yaml", quick)
     out = tmp_path / "grads"
     args = ["eval", "gradients", "--config", config, "--ckpt", str(ckpt), "--num-batches", "2", "--out", str(out)]
     assert main([*args, "--", *quick[:6]]) == 0

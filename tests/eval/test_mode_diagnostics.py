@@ -57,15 +57,12 @@ def test_collapsed_modes_have_no_spread_and_a_certain_model_no_entropy():
 
 
 def test_eval_modes_runs_on_a_trained_checkpoint(tmp_path, monkeypatch):
-    from pathlib import Path
 
-    from tests.quick_fit import quick_fit_args
+    from tests.quick_fit import quick_checkpoint, quick_fit_args
 
     monkeypatch.chdir(tmp_path)
-    config = str(Path(__file__).resolve().parents[2] / "configs" / "synthetic" / "gru.yaml")
     quick = quick_fit_args(64, 32, 32, val_batches=1)
-    assert main(["fit", "--config", config, *quick, "--run_name", "m"]) == 0
-    ckpt = next((tmp_path / "runs").rglob("m/checkpoints/*.ckpt"))
+    config, ckpt = quick_checkpoint(tmp_path, "gru.yaml", quick)
     out = tmp_path / "modes"
     args = ["eval", "modes", "--config", config, "--ckpt", str(ckpt), "--out", str(out), "--", *quick[:6]]
     assert main(args) == 0
