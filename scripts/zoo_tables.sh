@@ -29,19 +29,20 @@ PART=${1:?usage: $0 search|search-apollo|ethucy|apollo|ablation [DATA_DIR]}
 DATA=${2:-data}
 export OMP_NUM_THREADS=1
 TRAINED=(gru cslstm causaltraj_host causaltraj)
+GRID=0.001,0.002,0.004  # the search's starting grid
 lr_of() {  # lr_of SEARCH_DIR CONFIG: its chosen learning rate (a plug-in twin shares its host's)
   local name=${2%_causal}
   local var="LR_${name^^}"
   if [[ -n ${!var:-} ]]; then
     echo "${!var}"
   else
-    python -m causaltraj.eval.grid_choice "$1" "$name" | cut -d' ' -f1
+    python -m causaltraj.eval.grid_choice "$1" "$name" --final "$GRID" | cut -d' ' -f1
   fi
 }
 search() {  # search SEARCH_DIR CONFIG_DIR SWEEP_ARGS...: every trained config over the lr grid, extended at its ends
   local out=$1 dir=$2; shift 2
   for cfg in "${TRAINED[@]}"; do
-    local grid=0.001,0.002,0.004
+    local grid=$GRID
     while [[ $grid != - ]]; do
       causaltraj sweep --configs "$dir/$cfg.yaml" --seeds 0 --axis "model.init_args.optimizer.init_args.lr=$grid" \
         --out "$out" "$@"

@@ -77,12 +77,24 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("config", help="config stem, e.g. gru")
     parser.add_argument("--low", type=float, default=1.25e-4, help="smallest value ever proposed")
     parser.add_argument("--high", type=float, default=1.6e-2, help="largest value ever proposed")
+    parser.add_argument(
+        "--final",
+        metavar="V1,V2,...",
+        default=None,
+        help="the search's starting grid: fail unless every value of it has run and the choice needs no "
+        "further value (what a table that uses the choice must check)",
+    )
     args = parser.parse_args(argv)
     records = load_records(sorted(Path(args.out).glob(f"{args.config}/*/seed*/result.json")))
     try:
         choice = choose(records, args.config, args.low, args.high)
     except ValueError as err:
         parser.error(f"{args.out}: {err}")
+    if args.final is not None:
+        missing = [v for v in args.final.split(",") if v and not any(float(v) == float(s) for s in choice.scores)]
+        if missing or choice.next_value is not None:
+            todo = ", ".join(missing) if missing else choice.next_value
+            parser.error(f"{args.out}: the search of {args.config} is not finished (still to run: lr {todo})")
     print(choice.value, choice.next_value or "-")
 
 

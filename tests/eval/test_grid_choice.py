@@ -69,3 +69,18 @@ def test_a_run_without_validation_score_is_an_error_naming_it(tmp_path: Path) ->
         choose(records, "gru")
     with pytest.raises(ValueError, match="no finished run of config 'native'"):
         choose(records, "native")
+
+
+def test_final_refuses_an_unfinished_search(tmp_path: Path, capsys) -> None:
+    _write(tmp_path, "gru", "0.001", 0, 0.3, 1.0)
+    _write(tmp_path, "gru", "0.002", 0, 0.2, 1.0)
+    with pytest.raises(SystemExit):  # 0.004 of the grid has not run
+        main([str(tmp_path), "gru", "--final", "0.001,0.002,0.004"])
+    assert "still to run: lr 0.004" in capsys.readouterr().err
+    _write(tmp_path, "gru", "0.004", 0, 0.1, 1.0)
+    with pytest.raises(SystemExit):  # its end won: 0.008 is due
+        main([str(tmp_path), "gru", "--final", "0.001,0.002,0.004"])
+    assert "still to run: lr 0.008" in capsys.readouterr().err
+    _write(tmp_path, "gru", "0.008", 0, 0.15, 1.0)
+    main([str(tmp_path), "gru", "--final", "0.001,0.002,0.004"])
+    assert capsys.readouterr().out.split() == ["0.004", "-"]
