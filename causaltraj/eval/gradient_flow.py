@@ -10,9 +10,9 @@ over the parameters' norm (``|∇| / |θ|``, how fast a step moves that group); 
 the gradients of the regression (``l0``) and the mode score (``mode_ce``) in that group (negative:
 the two pull the shared parameters apart).
 
-The model runs in training mode (training-only losses included) on the training split, without
-augmentation-free shortcuts: exactly the batches the optimiser sees, but no step is taken and the
-weights are not changed.
+The model runs in training mode (training-only losses included) on the training split with its
+augmentation — the batches the optimiser sees — but no step is taken and the weights are not
+changed.
 
 Example::
 
