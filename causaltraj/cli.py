@@ -40,6 +40,7 @@ TOOLS: dict[str, str] = {
     "memory": "causaltraj.eval.memory:main",
     "sweep": "causaltraj.eval.sweep:main",
     "testbed": "causaltraj.eval.testbed:main",
+    "zoo": "causaltraj.eval.zoo_table:main",
 }
 #: one line per tool for ``causaltraj --help`` (kept here so that the help imports no tool module)
 TOOL_HELP: dict[str, str] = {
@@ -56,6 +57,7 @@ TOOL_HELP: dict[str, str] = {
     "sweep": "train and test configs over seeds and one data axis, resumably; mean ± std tables",
     "testbed": "run | report: the causal testbed (planted shortcuts, per-group regret, interventions)",
     "viz": "plot scenes with a checkpoint's predicted modes",
+    "zoo": "the model-zoo table of a sweep folder: metrics ± std, params, epochs, fit time, plug-in pairs",
 }
 #: Lightning's subcommands
 LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")

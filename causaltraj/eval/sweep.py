@@ -79,6 +79,7 @@ def run_one(
         exp = build(config, extra + _QUIET, seed, run_dir=folder)
         ckpt = next((c for c in exp.trainer.checkpoint_callbacks if isinstance(c, ModelCheckpoint)), None)
         record = RunRecord(Path(config).stem, config, seed, axis=axis, folder=str(folder), commit=_COMMIT)
+        record.params = sum(p.numel() for p in exp.task.model.parameters())
         # the test runs in a fresh CLI, so test-only overrides (e.g. another window stride) apply
         if not any(p.requires_grad for p in exp.task.model.parameters()):
             # nothing to train (constant velocity): test directly, with the test-only overrides

@@ -112,6 +112,7 @@ def tde_from_host(
             val_score=float(score) if score is not None else None,
             weights_from=host.folder,
             tde_alpha=float(model.tde_alpha),
+            params=sum(p.numel() for p in model.parameters()),
         )
         record.metrics = test_metrics(tester, str(ckpt), drop_loss=False, verbose=True)
     finally:

@@ -38,6 +38,10 @@ def test_sweep_runs_skips_and_summarises(tmp_path):
     assert len(results) == 8  # 2 configs × 2 splits × 2 seeds
     gru = [json.loads((out / "gru" / "iid" / f"seed{s}" / "result.json").read_text()) for s in (0, 1)]
     assert gru[0]["metrics"]["minADE_5"] != gru[1]["metrics"]["minADE_5"]  # seeds differ
+    # the predictor's size, counted here from the config's model, not from the run
+    from causaltraj.baselines import GRUPredictor
+
+    assert gru[0]["params"] == sum(p.numel() for p in GRUPredictor(num_modes=6, hidden_dim=64).parameters())
     run = out / "gru" / "iid" / "seed0"
     assert (run / "checkpoints" / "last.ckpt").is_file() and list(run.glob("logs/version_*/metrics.csv"))
     assert not (run / "runs").exists()  # logs and checkpoints in the sweep's own folder, nowhere else

@@ -1,0 +1,145 @@
+"""``causaltraj zoo``: the model-zoo table of a finished sweep folder — one row per model.
+
+A user choosing a model wants, per dataset, one line per model: its test metrics averaged over the
+dataset's splits (mean ± sample standard deviation over seeds), its size, how long it trained and
+for how many epochs, and whether the causal plug-in changes it. ``causaltraj sweep`` stores one
+record per run (``OUT/<config>/<axis value>/seed<k>/result.json``); this tool reads them and writes
+that table. Nothing is trained or tested here.
+
+Per config:
+
+* metrics: for each seed that has a finished run on *every* axis value of the folder (every
+  leave-one-out scene, say), the mean over those runs; then mean ± std over such seeds. A seed with
+  a split still missing is left out and counted in the ``runs`` column, so a half-finished sweep
+  never passes for a complete one;
+* ``params``: trainable and frozen parameters of the predictor (from any record of the config that
+  has them; ``–`` when none does);
+* ``epochs``: mean epochs trained per run and mean best (tested) epoch, both counted from 1;
+* ``fit min / run``: mean wall-clock minutes of one fit (over all processes of a resumed run, see
+  :class:`causaltraj.tasks.TrajectoryTask`); ``–`` for runs that reused another run's weights;
+* ``weights from``: the config whose trained runs a row reuses (a TDE wrapper evaluated on its
+  host's weights, ``causaltraj sweep --tde-from``), with the mean α its calibration chose.
+
+Then the paired differences of ``X_causal − X`` (and any ``--pairs``) over runs with the same seed
+and axis value, with the sign test (:func:`causaltraj.eval.sweep.paired_differences`).
+
+Example::
+
+    causaltraj zoo runs/zoo/ethucy --metrics minADE_20 minFDE_20 minADE_1 --out runs/zoo/ethucy/zoo.md
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Sequence
+from pathlib import Path
+
+from causaltraj.eval.sweep import default_pairs, paired_differences
+from causaltraj.eval.tables import atomic_write_text, markdown_table
+from causaltraj.experiment.record import RunRecord, load_records
+from causaltraj.tool_args import ToolParser
+
+
+def _mean_std(values: Sequence[float]) -> str:
+    if not values:
+        return "–"
+    if len(values) == 1:
+        return f"{values[0]:.3f}"
+    return f"{statistics.mean(values):.3f} ± {statistics.stdev(values):.3f}"
+
+
+def _params(value: int | None) -> str:
+    if value is None:
+        return "–"
+    return f"{value / 1e6:.2f} M" if value >= 1e6 else f"{value / 1e3:.0f} k"
+
+
+def complete_seed_means(records: Sequence[RunRecord], axis_values: Sequence[str], metric: str) -> list[float]:
+    """Per seed with a run on every one of ``axis_values`` holding ``metric``: the mean over those
+    runs (``records`` of one config)."""
+    by_seed: dict[int | None, dict[str, float]] = {}
+    for r in records:
+        if metric in r.metrics:
+            by_seed.setdefault(r.seed, {})[r.axis] = r.metrics[metric]
+    return [
+        statistics.mean(values[a] for a in axis_values)
+        for _, values in sorted(by_seed.items(), key=lambda kv: (kv[0] is None, kv[0]))
+        if all(a in values for a in axis_values)
+    ]
+
+
+def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
+    """Markdown: the per-model table, then the paired differences (see the module docstring)."""
+    if not records:
+        raise ValueError("no finished runs: nothing to tabulate")
+    axis_values = sorted({r.axis for r in records})
+    by_config: dict[str, list[RunRecord]] = {}
+    for r in records:
+        by_config.setdefault(Path(r.config).stem, []).append(r)
+    head = ["model", "seeds", "runs", *metrics, "params", "epochs (best)", "fit min / run", "weights from"]
+    rows = []
+    for name, rs in by_config.items():
+        per_metric = {m: complete_seed_means(rs, axis_values, m) for m in metrics}
+        complete = max((len(v) for v in per_metric.values()), default=0)
+        trained = [r for r in rs if r.weights_from is None and r.epochs]
+        params = next((r.params for r in rs if r.params is not None), None)
+        epochs = (
+            f"{statistics.mean(r.epochs for r in trained):.0f} "
+            f"({statistics.mean((r.best_epoch or 0) + 1 for r in trained):.0f})"
+            if trained
+            else "–"
+        )
+        fits = [r.fit_seconds / 60 for r in trained if r.fit_seconds is not None]
+        source = "–"
+        reused = [r for r in rs if r.weights_from is not None]
+        if reused:
+            host = sorted({Path(r.weights_from).parents[1].name for r in reused if r.weights_from})
+            alphas = [r.tde_alpha for r in reused if r.tde_alpha is not None]
+            source = "/".join(host) + (f" (α = {statistics.mean(alphas):.2f})" if alphas else "")
+        rows.append(
+            [
+                name,
+                str(complete),
+                f"{len(rs)} of {len({r.seed for r in rs}) * len(axis_values)}",
+                *(_mean_std(per_metric[m]) for m in metrics),
+                _params(params),
+                epochs,
+                f"{statistics.mean(fits):.1f}" if fits else "–",
+                source,
+            ]
+        )
+    lines = [
+        f"Splits ({len(axis_values)}): {', '.join(a or 'all' for a in axis_values)}. Metrics: mean over the "
+        "splits per seed, then mean ± std over the seeds that have every split (`seeds`).",
+        "",
+        markdown_table(head, rows),
+    ]
+    pairs = paired_differences(records, default_pairs(records), metrics)
+    return "\n".join(lines) + "\n" + pairs
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = ToolParser(prog="causaltraj zoo", description=__doc__.split("\n\n")[0])
+    parser.add_argument("folder", help="a causaltraj sweep --out folder")
+    parser.add_argument("--metrics", nargs="+", required=True, help="test metrics to tabulate, e.g. minADE_20")
+    parser.add_argument("--configs", nargs="*", default=None, help="only these configs (file stems), in this order")
+    parser.add_argument("--out", default=None, help="also write the table to this markdown file")
+    args = parser.parse_args(list(argv))
+    folder = Path(args.folder)
+    if not folder.is_dir():
+        parser.error(f"{folder}: no such folder (a causaltraj sweep --out folder)")
+    records = load_records(sorted(folder.glob("*/*/seed*/result.json")))
+    if args.configs is not None:
+        order = {name: i for i, name in enumerate(args.configs)}
+        records = sorted((r for r in records if Path(r.config).stem in order), key=lambda r: order[Path(r.config).stem])
+    if not records:
+        parser.error(f"{folder}: no finished run (no */*/seed*/result.json)")
+    missing = [m for m in args.metrics if not any(m in r.metrics for r in records)]
+    if missing:
+        known = sorted({m for r in records for m in r.metrics})
+        parser.error(f"{folder}: no run reports {missing}; the runs report {known}")
+    text = zoo_table(records, args.metrics)
+    if args.out:
+        atomic_write_text(Path(args.out), text)
+    print(text)
+    return 0

@@ -1,0 +1,99 @@
+"""``causaltraj zoo``: the per-model table of a sweep folder, against values computed here."""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+import pytest
+
+from causaltraj.eval.zoo_table import complete_seed_means, main, zoo_table
+from causaltraj.experiment import RunRecord
+
+SCENES = ("eth", "hotel", "univ")
+
+
+def _record(out: Path, config: str, scene: str, seed: int, ade: float, **fields) -> RunRecord:
+    folder = out / config / scene / f"seed{seed}"
+    record = RunRecord(
+        config, f"/configs/{config}.yaml", seed, axis=scene, folder=str(folder), metrics={"minADE_20": ade}, **fields
+    )
+    record.save(folder / "result.json")
+    return record
+
+
+def _folder(tmp_path: Path) -> tuple[Path, dict[tuple[int, str], float]]:
+    """gru: seeds 0-2 on every scene, seed 3 on two of three; gru_causal on gru's weights (seeds 0-2)."""
+    out = tmp_path / "zoo"
+    values = {}
+    for seed in range(4):
+        for i, scene in enumerate(SCENES):
+            if seed == 3 and scene == "univ":
+                continue  # an unfinished split: seed 3 must not enter the mean
+            values[seed, scene] = 0.2 + 0.01 * seed + 0.1 * i
+            _record(
+                out,
+                "gru",
+                scene,
+                seed,
+                values[seed, scene],
+                epochs=40 + seed,
+                best_epoch=29 + seed,
+                fit_seconds=600.0,
+                params=12_345,
+            )
+            if seed < 3:
+                # the plug-in lowers the error in two seeds of three and raises it in one
+                delta = -0.02 if seed < 2 else 0.01
+                _record(
+                    out,
+                    "gru_causal",
+                    scene,
+                    seed,
+                    values[seed, scene] + delta,
+                    epochs=40 + seed,
+                    best_epoch=29 + seed,
+                    fit_seconds=5.0,
+                    params=12_345,
+                    weights_from=str(out / "gru" / scene / f"seed{seed}"),
+                    tde_alpha=0.5,
+                )
+    return out, values
+
+
+def test_the_table_averages_complete_seeds_only(tmp_path):
+    out, values = _folder(tmp_path)
+    records = [RunRecord.load(p) for p in sorted(out.glob("*/*/seed*/result.json"))]
+    gru = [r for r in records if r.config.endswith("/gru.yaml")]
+    per_seed = [statistics.mean(values[s, scene] for scene in SCENES) for s in range(3)]
+    assert complete_seed_means(gru, SCENES, "minADE_20") == pytest.approx(per_seed)
+    text = zoo_table(records, ["minADE_20"])
+    row = next(line for line in text.splitlines() if line.startswith("| gru |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    expected = f"{statistics.mean(per_seed):.3f} ± {statistics.stdev(per_seed):.3f}"
+    # 3 complete seeds; 11 runs of the 12 that 4 seeds × 3 scenes make; epochs over all 11 runs
+    assert cells[:4] == ["gru", "3", "11 of 12", expected]
+    trained = [40 + s for (s, _scene) in values]
+    best = [30 + s for (s, _scene) in values]  # best_epoch counted from 1
+    assert cells[4] == "12 k"
+    assert cells[5] == f"{statistics.mean(trained):.0f} ({statistics.mean(best):.0f})"
+    assert cells[6] == "10.0" and cells[7] == "–"
+    causal = next(line for line in text.splitlines() if line.startswith("| gru_causal |"))
+    assert "gru (α = 0.50)" in causal and "| – | – |" in causal  # reused weights: no epochs or fit time of its own
+    # the paired differences: 9 pairs (3 seeds × 3 scenes), the plug-in lower in 6
+    pair = next(line for line in text.splitlines() if line.startswith("| gru_causal − gru |"))
+    assert "| 9 |" in pair and "| 6 / 9 |" in pair
+
+
+def test_the_command_writes_the_table_and_names_bad_requests(tmp_path, capsys):
+    out, _ = _folder(tmp_path)
+    md = tmp_path / "zoo.md"
+    assert main([str(out), "--metrics", "minADE_20", "--configs", "gru", "--out", str(md)]) == 0
+    text = md.read_text()
+    assert "| gru |" in text and "gru_causal" not in text
+    with pytest.raises(SystemExit):
+        main([str(out), "--metrics", "minFDE_20"])
+    assert "no run reports ['minFDE_20']" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "missing"), "--metrics", "minADE_20"])
+    assert "no such folder" in capsys.readouterr().err
