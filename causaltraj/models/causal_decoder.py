@@ -22,7 +22,11 @@ from torch import Tensor, nn
 
 class CausalDecoder(nn.Module):
     """``context`` B × K × D → trajectories B × K × T × 2 (m), scales, mode logits B × K, and
-    lateral / longitudinal maneuver logits (B × 3 each) from the mode-pooled context."""
+    lateral / longitudinal maneuver logits (B × 3 each) from the mode-pooled context.
+
+    ``context_norm``: a LayerNorm on the context before every use (the GRU's input and initial state,
+    the scores, the maneuver heads). The composite token feeds the GRU unnormalised otherwise, and
+    its scale drifts with the fusion weights (docs/real_data.md: the native model's training curve)."""
 
     def __init__(
         self,
@@ -31,6 +35,7 @@ class CausalDecoder(nn.Module):
         output_scale: float = 10.0,
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
+        context_norm: bool = False,
     ) -> None:
         super().__init__()
         self.future_steps, self.output_scale = future_steps, output_scale
@@ -46,6 +51,8 @@ class CausalDecoder(nn.Module):
             if score_trajectories
             else None
         )
+        # after trajectory_embed for the same reason; a LayerNorm starts as the identity up to scale
+        self.context_norm = nn.LayerNorm(dim) if context_norm else None
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
         # weights saved before modes were scored from their trajectories (no trajectory_embed): load
@@ -57,8 +64,12 @@ class CausalDecoder(nn.Module):
             self.trajectory_embed = None
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
+    def _normed(self, context: Tensor) -> Tensor:
+        return context if self.context_norm is None else self.context_norm(context)
+
     def hidden(self, context: Tensor) -> Tensor:
         """Per-step GRU states ``B × K × T × D`` (the decoder's last nonlinearity)."""
+        context = self._normed(context)
         b, k, _ = context.shape
         h0 = rearrange(context, "b k d -> 1 (b k) d").contiguous()
         out, _ = self.gru(repeat(context, "b k d -> (b k) t d", t=self.future_steps), h0)
@@ -67,6 +78,7 @@ class CausalDecoder(nn.Module):
     def readout(self, hidden: Tensor, context: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """Output layer on states ``B × K × T × D``: trajectories (m) and scales; mode and maneuver
         logits from ``context`` (``B × K × D``)."""
+        context = self._normed(context)
         step = self.step(hidden)
         traj = torch.cumsum(step[..., :2], 2) * self.output_scale
         scales = (F.softplus(step[..., 2:]) + 1e-3) * self.output_scale

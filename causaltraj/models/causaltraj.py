@@ -53,6 +53,7 @@ class CausalTraj(CausalWrapper):
     progressive_stages: T_rec of the full model.
     score_trajectories: mode scores read the decoded trajectories too (see CausalDecoder).
     score_shapes_tokens: the mode score's gradient reaches the composite tokens (see CausalTrajHost).
+    context_norm: the decoder normalises its context (see CausalDecoder).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -83,6 +84,7 @@ class CausalTraj(CausalWrapper):
         backdoor_loss: Literal["norm", "squared"] = "norm",
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
+        context_norm: bool = False,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -100,6 +102,7 @@ class CausalTraj(CausalWrapper):
             bev_resolution=bev_resolution,
             score_trajectories=score_trajectories,
             score_shapes_tokens=score_shapes_tokens,
+            context_norm=context_norm,
         )
         causal = variant != "D"
         backdoor = (

@@ -47,6 +47,7 @@ class CausalTrajHost(nn.Module):
         (:class:`CausalDecoder`); only with several modes (one mode needs no score).
     score_shapes_tokens: let the mode score's gradient reach the composite tokens (off: it trains
         the score head only).
+    context_norm: the decoder normalises its context (LayerNorm, :class:`CausalDecoder`).
     """
 
     def __init__(
@@ -66,6 +67,7 @@ class CausalTrajHost(nn.Module):
         bev_resolution: float = 2.0,
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
+        context_norm: bool = False,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -85,6 +87,7 @@ class CausalTrajHost(nn.Module):
             future_steps,
             score_trajectories=score_trajectories and num_modes > 1,
             score_shapes_tokens=score_shapes_tokens,
+            context_norm=context_norm,
         )
 
     def encode_target(self, batch: SceneBatch) -> Tensor:

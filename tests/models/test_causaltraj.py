@@ -208,3 +208,16 @@ def test_a_partial_state_dict_without_the_decoder_keeps_the_trajectory_scorer():
     partial = {k: v for k, v in host.state_dict().items() if k.startswith("temporal.")}
     host.load_state_dict(partial, strict=False)  # e.g. warm-starting the encoder only
     assert host.decoder.trajectory_embed is not None
+
+
+def test_the_context_norm_makes_the_decoder_blind_to_the_tokens_scale():
+    # with the norm (default weights: the identity affine) a token and 10× that token decode alike;
+    # without it they do not
+    torch.manual_seed(0)
+    context = torch.randn(2, 3, 16)
+    for norm in (True, False):
+        decoder = CausalDecoder(16, 12, context_norm=norm)
+        small, large = (decoder(c)[0] for c in (context, 10 * context))
+        assert torch.allclose(small, large, atol=1e-4) == norm
+    default = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
+    assert default.decoder.context_norm is None  # off unless asked: earlier weights and runs unchanged
