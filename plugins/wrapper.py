@@ -335,6 +335,7 @@ class CausalWrapper(nn.Module):
     def forward(self, batch: SceneBatch, noise: Tensor | None = None) -> Prediction:
         """``noise``: optional ``n × B × N_m × D`` starting noise of the strata (reproducibility)."""
         if self.backdoor is None and not self._needs_counterfactual():
+            self._last_parts = 1  # one pass (a calibration may have fused two just before)
             return self.host(batch)  # nothing to intervene on: exactly the host
         factual, counterfactual, tokens = self.contexts(batch, noise, self._needs_counterfactual())
         if counterfactual is None:

@@ -221,3 +221,17 @@ def test_the_context_norm_makes_the_decoder_blind_to_the_tokens_scale():
         assert torch.allclose(small, large, atol=1e-4) == norm
     default = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
     assert default.decoder.context_norm is None  # off unless asked: earlier weights and runs unchanged
+
+
+def test_a_tde_model_trains_after_a_two_pass_call(synthetic_batch):
+    # TDE trains factual-only; its calibration (and the sensitivity check) fuse both passes just
+    # before, which once left the intention loss slicing the endpoints of a one-pass step in half
+    model = small(combine="tde", n_strata=1, map_features=None, bev_channels=None)
+    batch = synthetic_batch.replace(map_polylines=None, map_polylines_mask=None, map_mask=None, bev=None)
+    model.tde_alpha = 0.5
+    model.eval()
+    with torch.no_grad():
+        model(batch)  # two passes at α ≠ 0
+    model.tde_alpha = 0.0
+    pred = model.train()(batch)
+    assert torch.isfinite(pred.auxiliary_losses["intention"])
