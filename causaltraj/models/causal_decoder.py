@@ -26,7 +26,11 @@ class CausalDecoder(nn.Module):
 
     ``context_norm``: a LayerNorm on the context before every use (the GRU's input and initial state,
     the scores, the maneuver heads). The composite token feeds the GRU unnormalised otherwise, and
-    its scale drifts with the fusion weights (docs/real_data.md: the native model's training curve)."""
+    its scale drifts with the fusion weights (docs/real_data.md: the native model's training curve).
+
+    ``mode_embeddings``: K > 0 adds a learned embedding per mode (``K × D``) to the context after
+    the norm — the identity of mode k stays put, as in the GRU baseline, instead of arising only from
+    small differences between the progressive fusion's mode tokens; 0 (default) adds none."""
 
     def __init__(
         self,
@@ -36,6 +40,7 @@ class CausalDecoder(nn.Module):
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
         context_norm: bool = False,
+        mode_embeddings: int = 0,
     ) -> None:
         super().__init__()
         self.future_steps, self.output_scale = future_steps, output_scale
@@ -53,6 +58,9 @@ class CausalDecoder(nn.Module):
         )
         # after trajectory_embed for the same reason; a LayerNorm starts as the identity up to scale
         self.context_norm = nn.LayerNorm(dim) if context_norm else None
+        # N(0, 1) as nn.Embedding's (the GRU baseline's mode embedding): large next to the token's
+        # mode-to-mode differences from the start
+        self.mode_embedding = nn.Parameter(torch.randn(mode_embeddings, dim)) if mode_embeddings else None
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
         # weights saved before modes were scored from their trajectories (no trajectory_embed): load
@@ -65,7 +73,8 @@ class CausalDecoder(nn.Module):
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _normed(self, context: Tensor) -> Tensor:
-        return context if self.context_norm is None else self.context_norm(context)
+        context = context if self.context_norm is None else self.context_norm(context)
+        return context if self.mode_embedding is None else context + self.mode_embedding
 
     def hidden(self, context: Tensor) -> Tensor:
         """Per-step GRU states ``B × K × T × D`` (the decoder's last nonlinearity)."""

@@ -54,6 +54,7 @@ class CausalTraj(CausalWrapper):
     score_trajectories: mode scores read the decoded trajectories too (see CausalDecoder).
     score_shapes_tokens: the mode score's gradient reaches the composite tokens (see CausalTrajHost).
     context_norm: the decoder normalises its context (see CausalDecoder).
+    mode_embeddings: the decoder adds a learned embedding per mode to its context (see CausalDecoder).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -85,6 +86,7 @@ class CausalTraj(CausalWrapper):
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
         context_norm: bool = False,
+        mode_embeddings: bool = False,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -103,6 +105,7 @@ class CausalTraj(CausalWrapper):
             score_trajectories=score_trajectories,
             score_shapes_tokens=score_shapes_tokens,
             context_norm=context_norm,
+            mode_embeddings=mode_embeddings,
         )
         causal = variant != "D"
         backdoor = (

@@ -48,6 +48,7 @@ class CausalTrajHost(nn.Module):
     score_shapes_tokens: let the mode score's gradient reach the composite tokens (off: it trains
         the score head only).
     context_norm: the decoder normalises its context (LayerNorm, :class:`CausalDecoder`).
+    mode_embeddings: the decoder adds a learned embedding per mode to its context (:class:`CausalDecoder`).
     """
 
     def __init__(
@@ -68,6 +69,7 @@ class CausalTrajHost(nn.Module):
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
         context_norm: bool = False,
+        mode_embeddings: bool = False,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -88,6 +90,7 @@ class CausalTrajHost(nn.Module):
             score_trajectories=score_trajectories and num_modes > 1,
             score_shapes_tokens=score_shapes_tokens,
             context_norm=context_norm,
+            mode_embeddings=num_modes if mode_embeddings else 0,
         )
 
     def encode_target(self, batch: SceneBatch) -> Tensor:

@@ -235,3 +235,16 @@ def test_a_tde_model_trains_after_a_two_pass_call(synthetic_batch):
     model.tde_alpha = 0.0
     pred = model.train()(batch)
     assert torch.isfinite(pred.auxiliary_losses["intention"])
+
+
+def test_mode_embeddings_separate_modes_whose_tokens_are_equal():
+    torch.manual_seed(0)
+    context = torch.randn(2, 1, 16).expand(2, 4, 16)  # one token for all four modes
+    plain, embedded = CausalDecoder(16, 12), CausalDecoder(16, 12, mode_embeddings=4)
+    same = plain(context)[0]
+    assert torch.allclose(same, same[:, :1].expand_as(same))
+    apart = embedded(context)[0]
+    assert (apart[:, :, -1].std(1) > 1e-3).all()  # the endpoints differ by mode
+    default = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
+    assert default.decoder.mode_embedding is None
+    assert CausalTrajHost(num_modes=6, mode_embeddings=True).decoder.mode_embedding.shape == (6, 64)
