@@ -14,6 +14,8 @@ learns to rank the modes and does not pull them towards what is easy to rank.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import torch
 import torch.nn.functional as F
 from einops import rearrange, repeat
@@ -24,9 +26,13 @@ class CausalDecoder(nn.Module):
     """``context`` B × K × D → trajectories B × K × T × 2 (m), scales, mode logits B × K, and
     lateral / longitudinal maneuver logits (B × 3 each) from the mode-pooled context.
 
-    ``context_norm``: a LayerNorm on the context before every use (the GRU's input and initial state,
-    the scores, the maneuver heads). The composite token feeds the GRU unnormalised otherwise, and
-    its scale drifts with the fusion weights (docs/real_data.md: the native model's training curve).
+    ``context_norm``: ``layer`` (a LayerNorm over the features of each token) or ``batch`` (a
+    BatchNorm of each feature over the batch's tokens, running statistics in eval) before every use
+    of the context (the GRU's input and initial state, the scores, the maneuver heads); ``none``
+    (default) leaves it as the fusion made it. The native model's composite tokens are dominated by
+    a part shared by every scene (mean |Ỹ| ≈ 8× its spread over scenes after 4 epochs on ETH/UCY):
+    the scene reaches the decoder as a small modulation of a constant, which a per-feature
+    centring over the batch removes and a per-token LayerNorm does not.
 
     ``mode_embeddings``: K > 0 adds a learned embedding per mode (``K × D``) to the context after
     the norm — the identity of mode k stays put, as in the GRU baseline, instead of arising only from
@@ -39,7 +45,7 @@ class CausalDecoder(nn.Module):
         output_scale: float = 10.0,
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
-        context_norm: bool = False,
+        context_norm: Literal["none", "layer", "batch"] = "none",
         mode_embeddings: int = 0,
     ) -> None:
         super().__init__()
@@ -57,7 +63,10 @@ class CausalDecoder(nn.Module):
             else None
         )
         # after trajectory_embed for the same reason; a LayerNorm starts as the identity up to scale
-        self.context_norm = nn.LayerNorm(dim) if context_norm else None
+        if context_norm not in ("none", "layer", "batch"):
+            raise ValueError(f"context_norm must be 'none', 'layer' or 'batch', got {context_norm!r}")
+        norms = {"layer": lambda: nn.LayerNorm(dim), "batch": lambda: nn.BatchNorm1d(dim)}
+        self.context_norm = norms[context_norm]() if context_norm != "none" else None
         # N(0, 1) as nn.Embedding's (the GRU baseline's mode embedding): large next to the token's
         # mode-to-mode differences from the start
         self.mode_embedding = nn.Parameter(torch.randn(mode_embeddings, dim)) if mode_embeddings else None
@@ -73,7 +82,12 @@ class CausalDecoder(nn.Module):
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _normed(self, context: Tensor) -> Tensor:
-        context = context if self.context_norm is None else self.context_norm(context)
+        if isinstance(self.context_norm, nn.BatchNorm1d):
+            # over every token of the batch (B·K rows); hidden() and readout() both normalise, so
+            # in training the running statistics take two (equal) updates per step
+            context = self.context_norm(context.flatten(0, -2)).view_as(context)
+        elif self.context_norm is not None:
+            context = self.context_norm(context)
         return context if self.mode_embedding is None else context + self.mode_embedding
 
     def hidden(self, context: Tensor) -> Tensor:

@@ -53,8 +53,10 @@ class CausalTraj(CausalWrapper):
     progressive_stages: T_rec of the full model.
     score_trajectories: mode scores read the decoded trajectories too (see CausalDecoder).
     score_shapes_tokens: the mode score's gradient reaches the composite tokens (see CausalTrajHost).
-    context_norm: the decoder normalises its context (see CausalDecoder).
+    context_norm: ``none``, ``layer`` or ``batch``: the decoder's normalisation of its context (see CausalDecoder).
     mode_embeddings: the decoder adds a learned embedding per mode to its context (see CausalDecoder).
+    input_scale: multiplies positions and velocities before the temporal encoder (see CausalTrajHost).
+    output_scale: metres per unit of the decoder's outputs (see CausalTrajHost).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -85,8 +87,10 @@ class CausalTraj(CausalWrapper):
         backdoor_loss: Literal["norm", "squared"] = "norm",
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
-        context_norm: bool = False,
+        context_norm: Literal["none", "layer", "batch"] = "none",
         mode_embeddings: bool = False,
+        input_scale: float = 0.1,
+        output_scale: float = 10.0,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -106,6 +110,8 @@ class CausalTraj(CausalWrapper):
             score_shapes_tokens=score_shapes_tokens,
             context_norm=context_norm,
             mode_embeddings=mode_embeddings,
+            input_scale=input_scale,
+            output_scale=output_scale,
         )
         causal = variant != "D"
         backdoor = (

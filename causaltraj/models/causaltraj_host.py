@@ -47,8 +47,10 @@ class CausalTrajHost(nn.Module):
         (:class:`CausalDecoder`); only with several modes (one mode needs no score).
     score_shapes_tokens: let the mode score's gradient reach the composite tokens (off: it trains
         the score head only).
-    context_norm: the decoder normalises its context (LayerNorm, :class:`CausalDecoder`).
+    context_norm: ``none``, ``layer`` or ``batch``: the decoder's normalisation of its context (:class:`CausalDecoder`).
     mode_embeddings: the decoder adds a learned embedding per mode to its context (:class:`CausalDecoder`).
+    input_scale: multiplies the agents' positions and velocities (m, m/s) before the temporal encoder.
+    output_scale: metres per unit of the decoder's outputs (steps and Laplace scales, :class:`CausalDecoder`).
     """
 
     def __init__(
@@ -68,8 +70,10 @@ class CausalTrajHost(nn.Module):
         bev_resolution: float = 2.0,
         score_trajectories: bool = True,
         score_shapes_tokens: bool = True,
-        context_norm: bool = False,
+        context_norm: Literal["none", "layer", "batch"] = "none",
         mode_embeddings: bool = False,
+        input_scale: float = 0.1,
+        output_scale: float = 10.0,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -77,7 +81,7 @@ class CausalTrajHost(nn.Module):
         self.bev_counterfactual, self.bev_resolution = bev_counterfactual, bev_resolution
         self.bev_agent_channels = [int(c) for c in bev_agent_channels]
         self.num_modes, self.context_dim, self.future_steps = num_modes, dim, future_steps
-        self.temporal = TemporalEncoder(agent_features, dim)
+        self.temporal = TemporalEncoder(agent_features, dim, input_scale)
         self.spatial = None if map_features is None else SpatialEncoder(map_features, dim, spatial_layers, num_heads)
         self.bev_encoder = None if bev_channels is None else BEVEncoder(bev_channels, dim)
         self.multi_view = TargetedMultiViewAttention(dim, num_heads)
@@ -91,6 +95,7 @@ class CausalTrajHost(nn.Module):
             score_shapes_tokens=score_shapes_tokens,
             context_norm=context_norm,
             mode_embeddings=num_modes if mode_embeddings else 0,
+            output_scale=output_scale,
         )
 
     def encode_target(self, batch: SceneBatch) -> Tensor:

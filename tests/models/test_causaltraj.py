@@ -215,10 +215,10 @@ def test_the_context_norm_makes_the_decoder_blind_to_the_tokens_scale():
     # without it they do not
     torch.manual_seed(0)
     context = torch.randn(2, 3, 16)
-    for norm in (True, False):
+    for norm in ("layer", "none"):
         decoder = CausalDecoder(16, 12, context_norm=norm)
         small, large = (decoder(c)[0] for c in (context, 10 * context))
-        assert torch.allclose(small, large, atol=1e-4) == norm
+        assert torch.allclose(small, large, atol=1e-4) == (norm == "layer")
     default = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
     assert default.decoder.context_norm is None  # off unless asked: earlier weights and runs unchanged
 
