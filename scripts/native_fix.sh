@@ -75,6 +75,11 @@ case $PART in
       --out "$OUT/output_scale" -- "${SPLIT[@]}" $LR 0.002
     causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $M.combine=hidden,context \
       --out "$OUT/output_scale_e" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 1.0
+    # the size again, on the fixed model
+    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.dim=64,96 \
+      --out "$OUT/output_scale_size" -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 1.0
+    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $M.dim=64 \
+      --out "$OUT/output_scale_size_e" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 1.0 $M.combine context
     ;;
   *)
     echo "usage: $0 early|full [DATA_DIR [OUT]] (got '$PART')" >&2

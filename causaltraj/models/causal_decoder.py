@@ -29,10 +29,8 @@ class CausalDecoder(nn.Module):
     ``context_norm``: ``layer`` (a LayerNorm over the features of each token) or ``batch`` (a
     BatchNorm of each feature over the batch's tokens, running statistics in eval) before every use
     of the context (the GRU's input and initial state, the scores, the maneuver heads); ``none``
-    (default) leaves it as the fusion made it. The native model's composite tokens are dominated by
-    a part shared by every scene (mean |Ỹ| ≈ 8× its spread over scenes after 4 epochs on ETH/UCY):
-    the scene reaches the decoder as a small modulation of a constant, which a per-feature
-    centring over the batch removes and a per-token LayerNorm does not.
+    (default) leaves it as the fusion made it. Neither norm helped the native model on ETH/UCY
+    (docs/real_data.md, "The fix"); they stay as options for other datasets.
 
     ``mode_embeddings``: K > 0 adds a learned embedding per mode (``K × D``) to the context after
     the norm — the identity of mode k stays put, as in the GRU baseline, instead of arising only from
