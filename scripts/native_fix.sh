@@ -12,10 +12,11 @@
 #
 # The learning rates are those of the first search (native D 2e-3, E 4e-3); the search of the
 # fixed model is scripts/zoo_tables.sh search.
-# Usage: scripts/native_fix.sh early|full [DATA_DIR [OUT]]     (DATA_DIR holds ethucy/)
+#   init   the untrained models' first predictions: endpoint distance and Laplace scale (m).
+# Usage: scripts/native_fix.sh early|init|full [DATA_DIR [OUT]]     (DATA_DIR holds ethucy/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PART=${1:?usage: $0 early|full [DATA_DIR [OUT]]}
+PART=${1:?usage: $0 early|init|full [DATA_DIR [OUT]]}
 DATA=${2:-data}
 OUT=${3:-runs/zoo/native_fix}
 export OMP_NUM_THREADS=1
@@ -59,6 +60,33 @@ case $PART in
     early E_output_scale_1 causaltraj $LR 0.004 $M.output_scale 1.0 $M.combine context
     early E_hidden_output_scale_1 causaltraj $LR 0.004 $M.output_scale 1.0 $M.combine hidden
     ;;
+  init)
+    # the untrained models' first predictions on 256 training windows of the same split (means over
+    # windows and modes): how far the endpoints lie from the last observed position, how wide the scales are
+    python - "$DATA/ethucy" <<'EOF'
+import sys
+import torch
+from causaltraj.baselines import GRUPredictor
+from causaltraj.data import EthUcyDataModule
+from causaltraj.models import CausalTraj
+dm = EthUcyDataModule(root=sys.argv[1], scene="univ", window_stride=20, max_neighbours=16, batch_size=256)
+dm.setup("fit")
+torch.manual_seed(0)  # the loader's shuffle
+batch = next(iter(dm.train_dataloader()))
+print(f"truth: endpoint {batch.future[:, -1].norm(dim=-1).mean():.2f} m from the last observed position")
+native = dict(num_modes=20, dim=48, map_features=None, bev_channels=None, n_strata=1)
+for name, build in [
+    ("GRU", lambda: GRUPredictor(num_modes=20, use_map=False)),
+    ("native D, output_scale 10", lambda: CausalTraj(variant="D", output_scale=10.0, **native)),
+    ("native D, output_scale 1", lambda: CausalTraj(variant="D", output_scale=1.0, **native)),
+]:
+    torch.manual_seed(0)
+    with torch.no_grad():
+        pred = build().eval()(batch)
+    end = pred.trajectories[:, :, -1].norm(dim=-1).mean()
+    print(f"{name}: endpoints {end:.2f} m from the last observed position, Laplace scales {pred.scales.mean():.2f} m")
+EOF
+    ;;
   full)
     S=(--seeds 0 --metrics minADE_20 minFDE_20 minADE_1)
     causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.dim=64,96 --out "$OUT/size" \
@@ -82,7 +110,7 @@ case $PART in
       --out "$OUT/output_scale_size_e" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 1.0 $M.combine context
     ;;
   *)
-    echo "usage: $0 early|full [DATA_DIR [OUT]] (got '$PART')" >&2
+    echo "usage: $0 early|init|full [DATA_DIR [OUT]] (got '$PART')" >&2
     exit 2
     ;;
 esac
