@@ -10,8 +10,9 @@
 #          patience 8, learning rate halved after 2 epochs without a better val/minADE_20), one sweep
 #          folder per change under OUT (default runs/zoo/native_fix), `causaltraj sweep` (resumable).
 #
-# The learning rates are those of the first search (native D 2e-3, E 4e-3); the search of the
-# fixed model is scripts/zoo_tables.sh search.
+# The learning rates are those of the first search (native D 2e-3, E 4e-3), and every setting the
+# configs have since changed (dim, output_scale) is given on the command line as it was for each run;
+# the search of the fixed model is scripts/zoo_tables.sh search.
 #   init   the untrained models' first predictions: endpoint distance and Laplace scale (m).
 # Usage: scripts/native_fix.sh early|init|full [DATA_DIR [OUT]]     (DATA_DIR holds ethucy/)
 set -euo pipefail
@@ -22,6 +23,7 @@ OUT=${3:-runs/zoo/native_fix}
 export OMP_NUM_THREADS=1
 SPLIT=(--data.root "$DATA/ethucy" --data.scene univ --data.window_stride 3)
 M=--model.init_args.model.init_args
+K=model.init_args.model.init_args  # the same key as a sweep axis (no leading dashes)
 LR=--model.init_args.optimizer.init_args.lr
 early() {  # early NAME CONFIG OVERRIDES...: a 4-epoch fit, then its per-epoch curves
   local name=$1 config=$2; shift 2
@@ -48,17 +50,17 @@ case $PART in
     echo "| candidate | train minADE_20 (l0), epochs 0-3 | val minADE_20, epochs 0-3 |"
     echo "|---|---|---|"
     early gru gru $LR 0.004
-    early D causaltraj_host $LR 0.002 $M.output_scale 10.0
-    early D_no_intention causaltraj_host $LR 0.002 $M.output_scale 10.0 $M.intention_weight 0
-    early D_token_scores causaltraj_host $LR 0.002 $M.output_scale 10.0 $M.score_trajectories false
-    early D_no_nll causaltraj_host $LR 0.002 $M.output_scale 10.0 \
+    early D causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 10.0
+    early D_no_intention causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 10.0 $M.intention_weight 0
+    early D_token_scores causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 10.0 $M.score_trajectories false
+    early D_no_nll causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 10.0 \
       --model.init_args.loss '{"class_path": "causaltraj.tasks.TrajectoryLoss", "init_args": {"nll": false}}'
-    early D_batch_norm causaltraj_host $LR 0.002 $M.output_scale 10.0 $M.context_norm batch
-    early D_input_scale_1 causaltraj_host $LR 0.002 $M.output_scale 10.0 $M.input_scale 1.0
-    early D_output_scale_1 causaltraj_host $LR 0.002 $M.output_scale 1.0
-    early E causaltraj $LR 0.004 $M.output_scale 10.0 $M.combine context
-    early E_output_scale_1 causaltraj $LR 0.004 $M.output_scale 1.0 $M.combine context
-    early E_hidden_output_scale_1 causaltraj $LR 0.004 $M.output_scale 1.0 $M.combine hidden
+    early D_batch_norm causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 10.0 $M.context_norm batch
+    early D_input_scale_1 causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 10.0 $M.input_scale 1.0
+    early D_output_scale_1 causaltraj_host $LR 0.002 $M.dim 48 $M.output_scale 1.0
+    early E causaltraj $LR 0.004 $M.dim 48 $M.output_scale 10.0 $M.combine context
+    early E_output_scale_1 causaltraj $LR 0.004 $M.dim 48 $M.output_scale 1.0 $M.combine context
+    early E_hidden_output_scale_1 causaltraj $LR 0.004 $M.dim 48 $M.output_scale 1.0 $M.combine hidden
     ;;
   init)
     # the untrained models' first predictions on 256 training windows of the same split (means over
@@ -89,24 +91,24 @@ EOF
     ;;
   full)
     S=(--seeds 0 --metrics minADE_20 minFDE_20 minADE_1)
-    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.dim=64,96 --out "$OUT/size" \
+    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $K.dim=64,96 --out "$OUT/size" \
       -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 10.0
-    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.context_norm=layer \
-      --out "$OUT/norm" -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 10.0
+    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $K.context_norm=layer \
+      --out "$OUT/norm" -- "${SPLIT[@]}" $M.dim 48 $LR 0.002 $M.output_scale 10.0
     causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis trainer.gradient_clip_val=1.0 \
-      --out "$OUT/clip" -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 10.0
-    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.mode_embeddings=true \
-      --out "$OUT/mode_embeddings" -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 10.0
-    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $M.combine=hidden,tde \
-      --out "$OUT/combine" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 10.0
-    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.output_scale=1.0 \
-      --out "$OUT/output_scale" -- "${SPLIT[@]}" $LR 0.002
-    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $M.combine=hidden,context \
-      --out "$OUT/output_scale_e" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 1.0
+      --out "$OUT/clip" -- "${SPLIT[@]}" $M.dim 48 $LR 0.002 $M.output_scale 10.0
+    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $K.mode_embeddings=true \
+      --out "$OUT/mode_embeddings" -- "${SPLIT[@]}" $M.dim 48 $LR 0.002 $M.output_scale 10.0
+    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $K.combine=hidden,tde \
+      --out "$OUT/combine" -- "${SPLIT[@]}" $M.dim 48 $LR 0.004 $M.output_scale 10.0
+    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $K.output_scale=1.0 \
+      --out "$OUT/output_scale" -- "${SPLIT[@]}" $M.dim 48 $LR 0.002
+    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $K.combine=hidden,context \
+      --out "$OUT/output_scale_e" -- "${SPLIT[@]}" $M.dim 48 $LR 0.004 $M.output_scale 1.0
     # the size again, on the fixed model
-    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $M.dim=64,96 \
+    causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $K.dim=64,96 \
       --out "$OUT/output_scale_size" -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 1.0
-    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $M.dim=64 \
+    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $K.dim=64 \
       --out "$OUT/output_scale_size_e" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 1.0 $M.combine context
     ;;
   *)
