@@ -108,7 +108,7 @@ EOF
     # the size again, on the fixed model
     causaltraj sweep --configs configs/ethucy/causaltraj_host.yaml "${S[@]}" --axis $K.dim=64,96 \
       --out "$OUT/output_scale_size" -- "${SPLIT[@]}" $LR 0.002 $M.output_scale 1.0
-    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $K.dim=64 \
+    causaltraj sweep --configs configs/ethucy/causaltraj.yaml "${S[@]}" --axis $K.dim=64,96 \
       --out "$OUT/output_scale_size_e" -- "${SPLIT[@]}" $LR 0.004 $M.output_scale 1.0 $M.combine context
     ;;
   *)

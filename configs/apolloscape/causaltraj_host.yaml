@@ -3,6 +3,7 @@
 #   causaltraj test --config configs/apolloscape/causaltraj_host.yaml --ckpt_path runs/apolloscape/causaltraj_host/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/WSADE (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs), best checkpoint kept. See docs/real_data.md for results.
+# Width and output scale as chosen on ETH/UCY validation (docs/real_data.md, "The fix").
 model:
   class_path: causaltraj.tasks.apolloscape.ApolloScapeTask
   init_args:
@@ -11,7 +12,8 @@ model:
       init_args:
         future_steps: 6
         num_modes: 1
-        dim: 48
+        dim: 64
+        output_scale: 1.0
         agent_features: 10
         map_features: null
         bev_channels: null

@@ -4,12 +4,14 @@
 #   causaltraj test --config configs/ethucy/causaltraj.yaml --data.scene eth --ckpt_path runs/ethucy/causaltraj/best.ckpt
 # Training: geometry-respecting augmentation (rotation about the target, mirror), early stopping on
 # val/minADE_20 (patience 8; the learning rate halves after 2 epochs without a better one; at most 60 epochs), best checkpoint kept. See docs/real_data.md for results.
+# Width and output scale chosen on validation (univ held out; docs/real_data.md, "The fix"): the decoder
+# works in metres (output_scale 1.0; 10 m units kept it above 1 m of training error for ten epochs).
 model:
   class_path: causaltraj.tasks.TrajectoryTask
   init_args:
     model:
       class_path: causaltraj.models.CausalTraj
-      init_args: {num_modes: 20, dim: 48, map_features: null, bev_channels: null, n_strata: 1}
+      init_args: {num_modes: 20, dim: 64, output_scale: 1.0, map_features: null, bev_channels: null, n_strata: 1}
     eval_modes: [1, 20]
     optimizer: {class_path: torch.optim.AdamW, init_args: {lr: 0.002, weight_decay: 0.0001}}
     lr_scheduler: {class_path: torch.optim.lr_scheduler.ReduceLROnPlateau, init_args: {factor: 0.5, patience: 2}}
