@@ -28,7 +28,9 @@ cd "$(dirname "$0")/.."
 PART=${1:?usage: $0 search|search-apollo|ethucy|apollo|ablation [DATA_DIR]}
 DATA=${2:-data}
 export OMP_NUM_THREADS=1
-TRAINED=(gru cslstm causaltraj_host causaltraj)
+# the trained configs the search covers; ZOO_CONFIGS="causaltraj_host" restricts it (two searches of
+# different configs may run side by side, one per core)
+read -r -a TRAINED <<< "${ZOO_CONFIGS:-gru cslstm causaltraj_host causaltraj}"
 GRID=0.001,0.002,0.004  # the search's starting grid
 lr_of() {  # lr_of SEARCH_DIR CONFIG: its chosen learning rate (a plug-in twin shares its host's)
   local name=${2%_causal}
