@@ -15,7 +15,10 @@
 #            exactly as its host — but evaluated on their host run's weights with α chosen on
 #            validation, `causaltraj sweep --tde-from`), each at its chosen learning rate
 #            (LR_<CONFIG>, e.g. LR_GRU=0.001, overrides the search's choice; without either the run
-#            stops and says so)
+#            stops and says so). Seed by seed: seed 0 of every model, then seed 1, …, so that an
+#            unfinished table already compares every model on the same seeds. ZOO_CONFIGS="gru" (or
+#            "causaltraj_host causaltraj", …) restricts it to those hosts and their twins, so that two
+#            halves run side by side, one per core, never the same run twice.
 #   apollo   the same on ApolloScape's file splits
 #   ablation the native model's variants B and C on ETH/UCY univ, seeds 0-2 (D and E are in the tables)
 #
@@ -52,6 +55,39 @@ search() {  # search SEARCH_DIR CONFIG_DIR SWEEP_ARGS...: every trained config o
     done
   done
 }
+# the hosts a table covers, each with its plug-in twin (`gru` → gru, gru_causal); ZOO_CONFIGS="gru" or
+# "causaltraj_host causaltraj" restricts a table too, so that two halves of it run side by side, one per
+# core, without ever running the same run twice (constant velocity goes with the half that has gru)
+read -r -a HOSTS <<< "${ZOO_CONFIGS:-gru causaltraj_host causaltraj cslstm}"
+LEAVE_ONE_OUT=(--axis data.scene=eth,hotel,univ,zara1,zara2)
+table() {  # table OUT SEARCH_DIR CONFIG_DIR SWEEP_ARGS... -- DATA_ARGS...: a converged table, seed by seed
+  local out=$1 searched=$2 dir=$3; shift 3
+  local sweep_args=() data_args=()
+  while [[ $# -gt 0 && $1 != -- ]]; do sweep_args+=("$1"); shift; done
+  [[ $# -gt 0 ]] && shift
+  data_args=("$@")
+  local common=(--test-overrides=--data.window_stride=1 --out "$out" --pairs causaltraj_host:causaltraj)
+  if [[ " ${HOSTS[*]} " == *" gru "* ]]; then
+    causaltraj sweep --configs "$dir/cv.yaml" "${sweep_args[@]}" "${common[@]}" -- "${data_args[@]}"
+  fi
+  # seed-major: after each seed every model has a full row, so an unfinished table still compares them;
+  # the plug-in pairs get seeds 3-4 as well (5 paired seeds), the rest 3 seeds
+  for seed in 0 1 2 3 4; do
+    for host in "${HOSTS[@]}"; do
+      [[ $seed -ge 3 && $host != gru && $host != cslstm ]] && continue
+      local lr
+      lr=$(lr_of "$searched" "$host")
+      causaltraj sweep --configs "$dir/$host.yaml" --seeds "$seed" "${sweep_args[@]}" "${common[@]}" \
+        -- "${data_args[@]}" --data.window_stride "$STRIDE" --model.init_args.optimizer.init_args.lr "$lr"
+      # a TDE wrapper trains exactly as its host: evaluated on the host run's weights, α on validation
+      if [[ -f $dir/${host}_causal.yaml ]]; then
+        causaltraj sweep --configs "$dir/${host}_causal.yaml" --seeds "$seed" "${sweep_args[@]}" "${common[@]}" \
+          --tde-from "$host" -- "${data_args[@]}" --data.window_stride "$STRIDE" \
+          --model.init_args.optimizer.init_args.lr "$lr"
+      fi
+    done
+  done
+}
 case $PART in
   search)
     search runs/zoo/search configs/ethucy --metrics minADE_20 minFDE_20 minADE_1 \
@@ -62,42 +98,13 @@ case $PART in
       -- --data.root "$DATA/apolloscape/prediction_train" --data.window_stride 2
     ;;
   ethucy)
-    E=(--axis data.scene=eth,hotel,univ,zara1,zara2 --test-overrides=--data.window_stride=1
-      --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 --out runs/zoo/ethucy)
-    causaltraj sweep --configs configs/ethucy/cv.yaml "${E[@]}" -- --data.root "$DATA/ethucy"
-    for seeds in "0 1 2" "3 4"; do
-      for cfg in gru gru_causal cslstm cslstm_causal causaltraj_host causaltraj; do
-        # the plug-in pairs get seeds 3-4 as well (5 paired seeds), the rest 3 seeds
-        [[ $seeds == "3 4" && $cfg != gru* && $cfg != cslstm* ]] && continue
-        lr=$(lr_of runs/zoo/search "$cfg")
-        # a TDE wrapper trains exactly as its host: evaluated on the host run's weights, α on validation
-        from=()
-        [[ $cfg == *_causal ]] && from=(--tde-from "${cfg%_causal}")
-        # shellcheck disable=SC2086
-        causaltraj sweep --configs "configs/ethucy/$cfg.yaml" --seeds $seeds "${E[@]}" "${from[@]}" \
-          --pairs causaltraj_host:causaltraj -- --data.root "$DATA/ethucy" --data.window_stride 3 \
-          --model.init_args.optimizer.init_args.lr "$lr"
-      done
-    done
+    STRIDE=3 table runs/zoo/ethucy runs/zoo/search configs/ethucy "${LEAVE_ONE_OUT[@]}" \
+      --metrics minADE_20 minFDE_20 minADE_1 minFDE_1 -- --data.root "$DATA/ethucy"
     ;;
   apollo)
-    APOLLO=(--data.root "$DATA/apolloscape/prediction_train"
-      --data.predict_file "$DATA/apolloscape/prediction_test/prediction_test.txt")
-    A=(--test-overrides=--data.window_stride=1 --metrics WSADE WSFDE ADEv ADEp ADEb FDEv FDEp FDEb
-      --out runs/zoo/apolloscape)
-    causaltraj sweep --configs configs/apolloscape/cv.yaml "${A[@]}" -- "${APOLLO[@]}"
-    for seeds in "0 1 2" "3 4"; do
-      for cfg in gru gru_causal cslstm cslstm_causal causaltraj_host causaltraj; do
-        [[ $seeds == "3 4" && $cfg != gru* && $cfg != cslstm* ]] && continue
-        lr=$(lr_of runs/zoo/search_apollo "$cfg")
-        from=()
-        [[ $cfg == *_causal ]] && from=(--tde-from "${cfg%_causal}")
-        # shellcheck disable=SC2086
-        causaltraj sweep --configs "configs/apolloscape/$cfg.yaml" --seeds $seeds "${A[@]}" "${from[@]}" \
-          --pairs causaltraj_host:causaltraj -- "${APOLLO[@]}" --data.window_stride 2 \
-          --model.init_args.optimizer.init_args.lr "$lr"
-      done
-    done
+    STRIDE=2 table runs/zoo/apolloscape runs/zoo/search_apollo configs/apolloscape \
+      --metrics WSADE WSFDE ADEv ADEp ADEb FDEv FDEp FDEb -- --data.root "$DATA/apolloscape/prediction_train" \
+      --data.predict_file "$DATA/apolloscape/prediction_test/prediction_test.txt"
     ;;
   ablation)
     # the native model's components at convergence on one split (univ held out), seeds 0-2: B (one
