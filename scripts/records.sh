@@ -3,9 +3,10 @@
 # `result.json` files, which live beside their checkpoints under runs/ (ignored by git, gone with the
 # machine). This script copies the records, and nothing else, into a tracked folder and back.
 #
-#   keep     every RUNS/**/result.json → RECORDS/**/result.json, with the run's training curve
-#            (logs/version_*/metrics.csv, the last version) as metrics.csv beside it, and each sweep
-#            folder's summary.md. Existing copies are replaced only by a newer source.
+#   keep     every RUNS/**/result.json → RECORDS/**/result.json, with the run's logged metrics
+#            (logs/version_N/metrics.csv → curves/version_N.csv: the training curve, continued in a
+#            new version by each resume, and the test's own version), and each sweep folder's
+#            summary.md. Existing copies are replaced only by a newer source.
 #   restore  every RECORDS/**/result.json that RUNS lacks → RUNS (never overwrites). A restored run
 #            counts as finished: `causaltraj sweep` skips it, `causaltraj zoo` and
 #            `python -m causaltraj.eval.grid_choice` read it; only a `--tde-from` evaluation, which
@@ -26,8 +27,12 @@ case $PART in
       dest="$RECORDS/${run#"$RUNS"/}"
       mkdir -p "$dest"
       cp -u "$result" "$dest/result.json"
-      curve=$(find "$run/logs" -name metrics.csv 2>/dev/null | sort -V | tail -n 1)
-      [[ -n $curve ]] && cp -u "$curve" "$dest/metrics.csv"
+      # every logger version: a resumed fit continues in a new one, and the test logs its own
+      for curve in "$run"/logs/version_*/metrics.csv; do
+        [[ -f $curve ]] || continue
+        mkdir -p "$dest/curves"
+        cp -u "$curve" "$dest/curves/$(basename "$(dirname "$curve")").csv"
+      done
       n=$((n + 1))
     done < <(find "$RUNS" -name result.json -print0)
     while IFS= read -r -d '' summary; do

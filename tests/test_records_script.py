@@ -33,14 +33,15 @@ def test_keep_copies_records_curves_and_summaries_only(tmp_path: Path) -> None:
     assert "kept 2 run records" in out
     kept = sorted(p.relative_to(records).as_posix() for p in records.rglob("*") if p.is_file())
     assert kept == [
-        "search/gru/0.001/seed0/metrics.csv",
+        "search/gru/0.001/seed0/curves/version_0.csv",
+        "search/gru/0.001/seed0/curves/version_1.csv",
         "search/gru/0.001/seed0/result.json",
-        "search/gru/0.002/seed0/metrics.csv",
+        "search/gru/0.002/seed0/curves/version_0.csv",
         "search/gru/0.002/seed0/result.json",
         "search/summary.md",
     ]
-    # the curve of the last logger version (a resumed run logs a new version)
-    assert (records / "search/gru/0.001/seed0/metrics.csv").read_text().startswith("epoch,val\n1,")
+    # every logger version is kept (a resumed fit and the test each log a new one)
+    assert (records / "search/gru/0.001/seed0/curves/version_1.csv").read_text().startswith("epoch,val\n1,")
 
 
 def test_restore_fills_only_missing_records(tmp_path: Path) -> None:
