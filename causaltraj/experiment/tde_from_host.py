@@ -63,7 +63,11 @@ def tde_from_host(
     if result_file.is_file():
         return RunRecord.load(result_file)
     if host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
-        raise ValueError(f"host run {host.folder}: no tested checkpoint ({host.best_checkpoint!r})")
+        raise ValueError(
+            f"host run {host.folder}: no tested checkpoint ({host.best_checkpoint!r}); a record restored "
+            f"without its weights (scripts/records.sh restore): remove {Path(host.folder) / 'result.json'} "
+            "to train the host again"
+        )
     folder.mkdir(parents=True, exist_ok=True)
     here = Path.cwd()
     os.chdir(folder)
