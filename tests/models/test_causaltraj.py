@@ -120,8 +120,14 @@ def test_step_two_freezes_the_backdoor_with_the_spatial_encoder_and_trains_every
     # as step 1 left them: the frozen denoiser keeps seeing the token distribution it learned
     assert all(torch.equal(frozen[k], after[k]) for k in frozen)
     assert not any(p.requires_grad for p in [*step2.backdoor.parameters(), *step2.host.spatial.parameters()])
+    # the mode scores' last bias is added to every mode's logit alike, and the softmax ignores a shift
+    # common to all modes: its gradient is zero in exact arithmetic (a rounding residue on some CPUs)
+    shift = dict(step2.named_parameters())["host.decoder.score.2.bias"]
+    assert shift.grad is not None and shift.grad.abs().max() < 1e-5
     no_grad = [
-        n for n, p in step2.named_parameters() if p.requires_grad and (p.grad is None or p.grad.abs().sum() == 0)
+        n
+        for n, p in step2.named_parameters()
+        if p.requires_grad and p is not shift and (p.grad is None or p.grad.abs().sum() == 0)
     ]
     assert no_grad == []
 
