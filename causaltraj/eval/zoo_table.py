@@ -23,6 +23,9 @@ Per config:
 Then the paired differences of ``X_causal − X`` (and any ``--pairs``) over runs with the same seed
 and axis value, with the sign test (:func:`causaltraj.eval.sweep.paired_differences`).
 
+``--splits`` adds one row per model and split over the runs finished so far (mean ± std over their
+seeds), for a table still being made.
+
 Example::
 
     causaltraj zoo runs/zoo/ethucy --metrics minADE_20 minFDE_20 minADE_1 --out runs/zoo/ethucy/zoo.md
@@ -118,12 +121,34 @@ def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
     return "\n".join(lines) + "\n" + pairs
 
 
+def split_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
+    """Markdown: one row per (model, split) over the runs finished so far — mean ± std over their
+    seeds, epochs trained (best, from 1) — for a table still being made."""
+    groups: dict[tuple[str, str], list[RunRecord]] = {}
+    for r in records:
+        groups.setdefault((Path(r.config).stem, r.axis), []).append(r)
+    rows = [
+        [
+            name,
+            axis or "all",
+            " ".join(str(r.seed) for r in rs),
+            *(_mean_std([r.metrics[m] for r in rs if m in r.metrics]) for m in metrics),
+            ", ".join(f"{r.epochs} ({(r.best_epoch or 0) + 1})" if r.epochs else "–" for r in rs),
+        ]
+        for (name, axis), rs in sorted(groups.items())
+    ]
+    return markdown_table(["model", "split", "seeds", *metrics, "epochs (best)"], rows)
+
+
 def main(argv: Sequence[str]) -> int:
     parser = ToolParser(prog="causaltraj zoo", description=__doc__.split("\n\n")[0])
     parser.add_argument("folder", help="a causaltraj sweep --out folder")
     parser.add_argument("--metrics", nargs="+", required=True, help="test metrics to tabulate, e.g. minADE_20")
     parser.add_argument("--configs", nargs="*", default=None, help="only these configs (file stems), in this order")
     parser.add_argument("--out", default=None, help="also write the table to this markdown file")
+    parser.add_argument(
+        "--splits", action="store_true", help="then one row per model and split, over the runs finished so far"
+    )
     args = parser.parse_args(list(argv))
     folder = Path(args.folder)
     if not folder.is_dir():
@@ -139,6 +164,8 @@ def main(argv: Sequence[str]) -> int:
         known = sorted({m for r in records for m in r.metrics})
         parser.error(f"{folder}: no run reports {missing}; the runs report {known}")
     text = zoo_table(records, args.metrics)
+    if args.splits:
+        text += "\nPer split, the runs finished so far:\n\n" + split_table(records, args.metrics) + "\n"
     if args.out:
         atomic_write_text(Path(args.out), text)
     print(text)

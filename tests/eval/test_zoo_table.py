@@ -97,3 +97,15 @@ def test_the_command_writes_the_table_and_names_bad_requests(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path / "missing"), "--metrics", "minADE_20"])
     assert "no such folder" in capsys.readouterr().err
+
+
+def test_the_split_rows_cover_unfinished_seeds(tmp_path, capsys):
+    out, values = _folder(tmp_path)
+    assert main([str(out), "--metrics", "minADE_20", "--configs", "gru", "--splits"]) == 0
+    text = capsys.readouterr().out.split("Per split")[1]
+    rows = {line.split("|")[2].strip(): line for line in text.splitlines() if line.startswith("| gru |")}
+    # univ: seeds 0-2 only; eth: seeds 0-3 (seed 3 is missing univ, so the model row leaves it out)
+    univ = [values[s, "univ"] for s in range(3)]
+    eth = [values[s, "eth"] for s in range(4)]
+    assert f"{statistics.mean(univ):.3f} ± {statistics.stdev(univ):.3f}" in rows["univ"]
+    assert "| 0 1 2 3 |" in rows["eth"] and f"{statistics.mean(eth):.3f} ± {statistics.stdev(eth):.3f}" in rows["eth"]
