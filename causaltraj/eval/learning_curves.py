@@ -72,7 +72,10 @@ def read_curve(run: Path, metric: str) -> dict[int, float]:
                 cell = row.get(metric)
                 if not cell:
                     continue
-                value = float(cell)
+                try:
+                    value = float(cell)
+                except ValueError:
+                    value = math.nan  # not a number: reported below with its file and line
                 if not math.isfinite(value) or not row.get("epoch"):
                     raise ValueError(f"{file}, line {line}: {metric} = {cell!r} at epoch {row.get('epoch')!r}")
                 values[int(row["epoch"])] = value

@@ -84,3 +84,10 @@ def test_an_empty_folder_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixtu
         main([str(tmp_path)])
     assert "logged val/minADE_20" in capsys.readouterr().err
     assert TOOLS["curves"] == "causaltraj.eval.learning_curves:main"
+
+
+def test_a_cell_that_is_not_a_number_names_its_file_and_line(tmp_path: Path) -> None:
+    run = tmp_path / "sweep" / "gru" / "eth" / "seed0"
+    _log(run / "curves" / "version_0.csv", [(0, 0.5), (1, "0.4x")])
+    with pytest.raises(ValueError, match=r"version_0\.csv, line 5: val/minADE_20 = '0\.4x'"):
+        read_curve(run, METRIC)
