@@ -386,6 +386,9 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         max_speed: m/s; a file in which an object moves faster between two of its frames is an error
             naming file, line and object (default 200, :mod:`causaltraj.data.plausibility`; ``None``:
             no check).
+        keep_samples_in_memory: keep each sample after its first load (exact: samples are
+            deterministic, augmentation is per batch; ~5 kB a sample), so that later epochs skip
+            building them.
         batch_size: samples per batch; ``**kwargs``: the loader and transform options of
             :class:`~causaltraj.data.datamodule.TrajectoryDataModule`.
     """
@@ -409,9 +412,10 @@ class ApolloScapeDataModule(TrajectoryDataModule):
         max_neighbours: int | None = None,
         max_speed: float | None = MAX_SPEED["apolloscape"],
         batch_size: int = 128,
+        keep_samples_in_memory: bool = True,
         **kwargs: Any,
     ) -> None:
-        super().__init__(batch_size=batch_size, **kwargs)
+        super().__init__(batch_size=batch_size, keep_samples_in_memory=keep_samples_in_memory, **kwargs)
         self.root = Path(root)
         self.val_files, self.test_files = list(val_files or []), list(test_files or [])
         self.train_files = None if train_files is None else list(train_files)

@@ -22,6 +22,7 @@ from causaltraj.data.batch import (
     SceneBatch,
 )
 from causaltraj.data.random_source import SampleKeyedRandom
+from causaltraj.data.sample_memory import SamplesInMemory
 from causaltraj.data.transforms import BatchTransform
 
 Split = Literal["train", "val", "test", "predict"]
@@ -161,6 +162,11 @@ class TrajectoryDataModule(pl.LightningDataModule):
             ``f"{transform_seed}/eval"``): a sample's perturbation depends on the seed and its id
             only — the same in every validation epoch and test run, whatever the batch size, loader
             order or number of DDP processes.
+        keep_samples_in_memory: keep every training and validation sample after its first load
+            (:class:`~causaltraj.data.sample_memory.SamplesInMemory`), so later epochs skip
+            building it again. Exact only for datasets whose ``__getitem__`` is deterministic
+            (augmentation is per batch, so it stays random); datamodules with small deterministic
+            samples (ETH/UCY, ApolloScape) default to ``True``.
     """
 
     #: metadata every datamodule exposes, so configs and predictors can agree on input sizes
@@ -179,6 +185,7 @@ class TrajectoryDataModule(pl.LightningDataModule):
         train_transforms: Sequence[BatchTransform] | None = None,
         eval_transforms: Sequence[BatchTransform] | None = None,
         transform_seed: int = 0,
+        keep_samples_in_memory: bool = False,
     ) -> None:
         super().__init__()
         if batch_size < 1:
@@ -190,6 +197,8 @@ class TrajectoryDataModule(pl.LightningDataModule):
         self.train_transforms = list(train_transforms or [])
         self.eval_transforms = list(eval_transforms or [])
         self.transform_seed = transform_seed
+        self.keep_samples_in_memory = keep_samples_in_memory
+        self._kept: dict[str, SamplesInMemory] = {}  # per split, across the loaders of a run
         self._train_generator: torch.Generator | None = None
         # scenes seen / cut by each collate cap since the stage started (logged once, at teardown)
         self._cap_counts = [0, 0, 0, 0]
@@ -321,6 +330,10 @@ class TrajectoryDataModule(pl.LightningDataModule):
           plain DataLoader.
         """
         dataset = self._dataset(split)
+        if self.keep_samples_in_memory and split in ("train", "val"):  # test and predict read each sample once
+            if split not in self._kept or self._kept[split].dataset is not dataset:
+                self._kept[split] = SamplesInMemory(dataset)
+            dataset = self._kept[split]
         collate = SampleCollator(require_future=split != "predict")
         common: dict[str, Any] = {
             "num_workers": self.num_workers,

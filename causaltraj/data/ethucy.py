@@ -209,6 +209,9 @@ class EthUcyDataModule(TrajectoryDataModule):
         max_speed: m/s; a file in which a pedestrian moves faster between two of its frames is an
             error naming file, line and pedestrian (default 12, :mod:`causaltraj.data.plausibility`;
             ``None``: no check).
+        keep_samples_in_memory: keep each sample after its first load (exact: samples are
+            deterministic, augmentation is per batch; ~5 kB a sample), so that later epochs skip
+            building them.
         batch_size: samples per batch; ``**kwargs``: the loader and transform options of
             :class:`~causaltraj.data.datamodule.TrajectoryDataModule`.
     """
@@ -227,9 +230,10 @@ class EthUcyDataModule(TrajectoryDataModule):
         max_neighbours: int | None = None,
         max_speed: float | None = MAX_SPEED["ethucy"],
         batch_size: int = 128,
+        keep_samples_in_memory: bool = True,
         **kwargs: Any,
     ) -> None:
-        super().__init__(batch_size=batch_size, **kwargs)
+        super().__init__(batch_size=batch_size, keep_samples_in_memory=keep_samples_in_memory, **kwargs)
         if scene not in SCENES:
             raise ValueError(f"EthUcyDataModule: scene must be one of {SCENES}, got {scene!r}")
         self.root, self.scene = Path(root), scene
