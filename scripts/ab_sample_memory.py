@@ -1,0 +1,114 @@
+"""A/B of ``keep_samples_in_memory`` in one process, without and with the kept samples (same config,
+seed and data): the training loader alone, or a short fit.
+
+    OMP_NUM_THREADS=1 python scripts/ab_sample_memory.py loader configs/ethucy/gru.yaml 2 -- \
+        --data.root data/ethucy --data.scene eth --data.window_stride 3
+    OMP_NUM_THREADS=1 python scripts/ab_sample_memory.py fit configs/ethucy/gru.yaml 3 -- \
+        --data.root data/ethucy --data.scene eth --data.window_stride 3
+
+``loader``: seconds to iterate the training loader (load + collate) per epoch, and whether every
+batch is identical. ``fit``: seconds per training epoch (its validation included) and the val score
+of every epoch. Both print the ratio over epochs 2.. (epoch 1 builds every sample in both settings).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import lightning.pytorch as pl
+import torch
+from jsonargparse import ArgumentParser
+
+from causaltraj.data.datamodule import TrajectoryDataModule
+from causaltraj.tasks import TrajectoryTask
+
+
+def _build(config: str, overrides: list[str], keep: bool):
+    parser = ArgumentParser()
+    parser.add_argument("--config", action="config")
+    parser.add_subclass_arguments(TrajectoryTask, "model", required=True)
+    parser.add_subclass_arguments(TrajectoryDataModule, "data", required=True)
+    parser.add_argument("--trainer", type=dict, default={})
+    cfg = parser.parse_args(["--config", config, *overrides, "--data.keep_samples_in_memory", str(keep).lower()])
+    objs = parser.instantiate_classes(cfg)
+    return objs.model, objs.data
+
+
+def _fields(batch) -> list:
+    return [getattr(batch, f.name) for f in dataclasses.fields(batch)]
+
+
+def _same(a: list, b: list) -> bool:
+    return all(torch.equal(x, y) if isinstance(x, torch.Tensor) else x == y for x, y in zip(a, b))
+
+
+def loader(config: str, overrides: list[str], epochs: int, keep: bool) -> tuple[list[float], list]:
+    _, dm = _build(config, overrides, keep)
+    dm.setup("fit")
+    train = dm.train_dataloader()
+    times, batches = [], []
+    for epoch in range(epochs):
+        train.sampler.set_epoch(epoch)
+        start = time.perf_counter()
+        batches += [_fields(b) for b in train]
+        times.append(time.perf_counter() - start)
+    return times, batches
+
+
+def fit(config: str, overrides: list[str], epochs: int, keep: bool) -> tuple[list[float], list[float]]:
+    pl.seed_everything(0, verbose=False)
+    task, dm = _build(config, overrides, keep)
+    monitor = getattr(task, "lr_monitor", None) or task.default_monitor[0]  # the configs' early-stopping metric
+    times: list[float] = []
+    scores: list[float] = []
+
+    class Clock(pl.Callback):
+        def on_train_epoch_start(self, trainer, module):
+            self.start = time.perf_counter()
+
+        def on_train_epoch_end(self, trainer, module):  # after the epoch's validation
+            times.append(time.perf_counter() - self.start)
+            scores.append(float(trainer.callback_metrics[monitor]))
+
+    trainer = pl.Trainer(
+        max_epochs=epochs,
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        callbacks=[Clock()],
+    )
+    trainer.fit(task, datamodule=dm)
+    return times, scores
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("mode", choices=("loader", "fit"))
+    parser.add_argument("config")
+    parser.add_argument("epochs", type=int)
+    parser.add_argument("overrides", nargs="*", help="after --: overrides of the config, e.g. --data.root DIR")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    measure = loader if args.mode == "loader" else fit
+    out = {keep: measure(args.config, args.overrides, args.epochs, keep) for keep in (False, True)}
+    for keep, (times, values) in out.items():
+        shown = f", val scores {values}" if args.mode == "fit" else f", {len(values)} batches"
+        print(f"keep_samples_in_memory={keep}: epoch s {[round(t, 1) for t in times]}{shown}")
+    later = [sum(out[k][0][1:]) / max(1, len(out[k][0]) - 1) for k in (False, True)]
+    same = (
+        out[False][1] == out[True][1]
+        if args.mode == "fit"
+        else all(_same(a, b) for a, b in zip(out[False][1], out[True][1]))
+    )
+    what = "val scores" if args.mode == "fit" else "batches"
+    ratio = later[0] / later[1]
+    print(f"epochs 2..{args.epochs}: {later[0]:.1f} s → {later[1]:.1f} s, {ratio:.2f}x; identical {what}: {same}")
+
+
+if __name__ == "__main__":
+    main()
