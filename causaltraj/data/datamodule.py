@@ -166,7 +166,8 @@ class TrajectoryDataModule(pl.LightningDataModule):
             (:class:`~causaltraj.data.sample_memory.SamplesInMemory`), so later epochs skip
             building it again. Exact only for datasets whose ``__getitem__`` is deterministic
             (augmentation is per batch, so it stays random); datamodules with small deterministic
-            samples (ETH/UCY, ApolloScape) default to ``True``.
+            samples (ETH/UCY, ApolloScape) default to ``True``. With ``num_workers > 0`` each
+            (persistent) worker keeps its own copy, so memory grows with the number of workers.
     """
 
     #: metadata every datamodule exposes, so configs and predictors can agree on input sizes
