@@ -18,7 +18,8 @@
 #            stops and says so). Seed by seed: seed 0 of every model, then seed 1, …, so that an
 #            unfinished table already compares every model on the same seeds. ZOO_CONFIGS="gru" (or
 #            "causaltraj_host causaltraj", …) restricts it to those hosts and their twins, so that two
-#            halves run side by side, one per core, never the same run twice.
+#            halves run side by side, one per core, never the same run twice. ZOO_SEEDS="0" (default
+#            "0 1 2 3 4") stops a table after those seeds, e.g. to finish seed 0 before another part.
 #   apollo   the same on ApolloScape's file splits
 #   ablation the native model's variants B and C on ETH/UCY univ, seeds 0-2 (D and E are in the tables)
 #
@@ -72,7 +73,10 @@ table() {  # table OUT SEARCH_DIR CONFIG_DIR SWEEP_ARGS... -- DATA_ARGS...: a co
   fi
   # seed-major: after each seed every model has a full row, so an unfinished table still compares them;
   # the plug-in pairs get seeds 3-4 as well (5 paired seeds), the rest 3 seeds
-  for seed in 0 1 2 3 4; do
+  local seeds
+  read -r -a seeds <<< "${ZOO_SEEDS:-0 1 2 3 4}"
+  for seed in "${seeds[@]}"; do
+    [[ $seed =~ ^[0-4]$ ]] || { echo "ZOO_SEEDS: seeds are 0-4, got '$seed'" >&2; exit 2; }
     for host in "${HOSTS[@]}"; do
       [[ $seed -ge 3 && $host != gru && $host != cslstm ]] && continue
       local lr
