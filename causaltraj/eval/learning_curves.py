@@ -16,6 +16,8 @@ curve comes from every logger file it holds, in version order: ``logs/version_N/
 run folder, ``curves/version_N.csv`` in a record folder (``scripts/records.sh keep``). A resumed fit
 continues in a new version; the test's version has no validation rows. A run still training shows
 ``–`` beyond its last epoch; a finished one (``result.json``) that stopped early keeps its best value.
+A run evaluated on another run's weights (``causaltraj sweep --tde-from``: its record names them in
+``weights_from``) trained nothing, so it has no curve of its own; the table leaves it out and says so.
 
 Example::
 
@@ -25,6 +27,7 @@ Example::
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
 import statistics
@@ -91,11 +94,24 @@ def best_within(values: dict[int, float], epochs: int, finished: bool) -> float 
     return min(seen) if seen else None
 
 
+def reuses_weights(run: Path) -> bool:
+    """Whether the finished run at ``run`` was evaluated on another run's weights (``weights_from``
+    in its ``result.json``) instead of training; a damaged record is an error naming the file."""
+    result = run / "result.json"
+    if not result.is_file():
+        return False
+    try:
+        return bool(json.loads(result.read_text()).get("weights_from"))
+    except (json.JSONDecodeError, AttributeError) as err:
+        raise ValueError(f"{result}: not a run record (a JSON object): {err}") from err
+
+
 def collect(folder: Path, metric: str) -> list[RunCurve]:
-    """Every run folder under ``folder`` (``<config>/<axis>/seed<k>``) that has a value of ``metric``."""
+    """Every run folder under ``folder`` (``<config>/<axis>/seed<k>``) that trained and has a value
+    of ``metric`` (runs on another run's weights are left out, :func:`reuses_weights`)."""
     curves = []
     for run in sorted(folder.glob("*/*/seed*")):
-        if not run.is_dir():
+        if not run.is_dir() or reuses_weights(run):
             continue
         values = read_curve(run, metric)
         if values:
@@ -164,6 +180,12 @@ def main(argv: Sequence[str]) -> int:
     if not curves:
         parser.error(f"{folder}: no run folder (*/*/seed*) logged {args.metric}")
     text = curves_table(curves, args.at, args.cap)
+    reused = sorted(
+        {run.parent.parent.name for run in folder.glob("*/*/seed*") if run.is_dir() and reuses_weights(run)}
+    )
+    if reused:
+        note = "evaluated on another run's weights, `--tde-from`; see that run's row"
+        text += f"\n\nNot shown: {', '.join(reused)} ({note})."
     if args.out:
         atomic_write_text(Path(args.out), text)
     print(text)

@@ -91,3 +91,17 @@ def test_a_cell_that_is_not_a_number_names_its_file_and_line(tmp_path: Path) -> 
     _log(run / "curves" / "version_0.csv", [(0, 0.5), (1, "0.4x")])
     with pytest.raises(ValueError, match=r"version_0\.csv, line 5: val/minADE_20 = '0\.4x'"):
         read_curve(run, METRIC)
+
+
+def test_runs_on_another_runs_weights_are_left_out_and_named(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = _folder(tmp_path)
+    tde = out / "gru_causal" / "eth" / "seed0"
+    _log(tde / "logs" / "version_0" / "metrics.csv", [(0, 0.25)])  # its α calibration's one validation
+    (tde / "result.json").write_text('{"weights_from": "runs/gru/eth/seed0", "tde_alpha": 0.0}')
+    assert [c.config for c in collect(out, METRIC)] == ["gru", "gru"]
+    assert main([str(out), "--at", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "| gru_causal" not in text and "Not shown: gru_causal (evaluated on another run's weights" in text
+    (tde / "result.json").write_text("[1, 2")
+    with pytest.raises(ValueError, match="result.json: not a run record"):
+        collect(out, METRIC)
