@@ -33,6 +33,10 @@ CHECKPOINT_DIR = "checkpoints"
 LINK_NAMES = ("best", "last")
 #: the resolved config saved in every run folder
 CONFIG_FILE = "config.yaml"
+#: written into a sweep run's folder when that run evaluates another run's weights instead of
+#: training (``causaltraj sweep --tde-from``); holds the other run's folder. Its ``result.json`` says
+#: the same (``weights_from``) once finished; the marker tells tools so while it is still running.
+WEIGHTS_FROM_FILE = "weights_from.txt"
 _VERSION = re.compile(r"version_(\d+)")
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 

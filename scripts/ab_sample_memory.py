@@ -40,8 +40,14 @@ def _fields(batch) -> list:
     return [getattr(batch, f.name) for f in dataclasses.fields(batch)]
 
 
+def _equal(x, y) -> bool:
+    if isinstance(x, torch.Tensor):
+        return isinstance(y, torch.Tensor) and x.dtype == y.dtype and x.shape == y.shape and torch.equal(x, y)
+    return x == y
+
+
 def _same(a: list, b: list) -> bool:
-    return all(torch.equal(x, y) if isinstance(x, torch.Tensor) else x == y for x, y in zip(a, b))
+    return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
 
 
 def loader(config: str, overrides: list[str], epochs: int, keep: bool) -> tuple[list[float], list]:
@@ -100,11 +106,11 @@ def main() -> None:
         shown = f", val scores {values}" if args.mode == "fit" else f", {len(values)} batches"
         print(f"keep_samples_in_memory={keep}: epoch s {[round(t, 1) for t in times]}{shown}")
     later = [sum(out[k][0][1:]) / max(1, len(out[k][0]) - 1) for k in (False, True)]
-    same = (
-        out[False][1] == out[True][1]
-        if args.mode == "fit"
-        else all(_same(a, b) for a, b in zip(out[False][1], out[True][1]))
-    )
+    fresh, kept = out[False][1], out[True][1]
+    if args.mode == "fit":
+        same = fresh == kept
+    else:
+        same = len(fresh) == len(kept) and all(_same(a, b) for a, b in zip(fresh, kept))
     what = "val scores" if args.mode == "fit" else "batches"
     ratio = later[0] / later[1]
     print(f"epochs 2..{args.epochs}: {later[0]:.1f} s → {later[1]:.1f} s, {ratio:.2f}x; identical {what}: {same}")

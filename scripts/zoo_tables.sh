@@ -61,6 +61,12 @@ search() {  # search SEARCH_DIR CONFIG_DIR SWEEP_ARGS...: every trained config o
 # core, without ever running the same run twice (constant velocity goes with the half that has gru)
 read -r -a HOSTS <<< "${ZOO_CONFIGS:-gru causaltraj_host causaltraj cslstm}"
 LEAVE_ONE_OUT=(--axis data.scene=eth,hotel,univ,zara1,zara2)
+# the seeds a table runs (checked before any run starts)
+read -r -a SEEDS <<< "${ZOO_SEEDS:-0 1 2 3 4}"
+[[ ${#SEEDS[@]} -gt 0 ]] || { echo "ZOO_SEEDS is empty: give seeds 0-4, e.g. ZOO_SEEDS=\"0 1\"" >&2; exit 2; }
+for seed in "${SEEDS[@]}"; do
+  [[ $seed =~ ^[0-4]$ ]] || { echo "ZOO_SEEDS: seeds are 0-4, got '$seed'" >&2; exit 2; }
+done
 table() {  # table OUT SEARCH_DIR CONFIG_DIR SWEEP_ARGS... -- DATA_ARGS...: a converged table, seed by seed
   local out=$1 searched=$2 dir=$3; shift 3
   local sweep_args=() data_args=()
@@ -73,10 +79,7 @@ table() {  # table OUT SEARCH_DIR CONFIG_DIR SWEEP_ARGS... -- DATA_ARGS...: a co
   fi
   # seed-major: after each seed every model has a full row, so an unfinished table still compares them;
   # the plug-in pairs get seeds 3-4 as well (5 paired seeds), the rest 3 seeds
-  local seeds
-  read -r -a seeds <<< "${ZOO_SEEDS:-0 1 2 3 4}"
-  for seed in "${seeds[@]}"; do
-    [[ $seed =~ ^[0-4]$ ]] || { echo "ZOO_SEEDS: seeds are 0-4, got '$seed'" >&2; exit 2; }
+  for seed in "${SEEDS[@]}"; do
     for host in "${HOSTS[@]}"; do
       [[ $seed -ge 3 && $host != gru && $host != cslstm ]] && continue
       local lr

@@ -167,7 +167,8 @@ class TrajectoryDataModule(pl.LightningDataModule):
             building it again. Exact only for datasets whose ``__getitem__`` is deterministic
             (augmentation is per batch, so it stays random); datamodules with small deterministic
             samples (ETH/UCY, ApolloScape) default to ``True``. With ``num_workers > 0`` each
-            (persistent) worker keeps its own copy, so memory grows with the number of workers.
+            (persistent) worker keeps its own copy, and the main process one more where it reads a
+            split itself (the TDE calibration's loader), so memory grows with the workers.
     """
 
     #: metadata every datamodule exposes, so configs and predictors can agree on input sizes

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from causaltraj.eval.tables import atomic_write_text, markdown_table
+from causaltraj.runs import WEIGHTS_FROM_FILE
 from causaltraj.tool_args import ToolParser
 
 _VERSION = re.compile(r"version_(\d+)")
@@ -95,8 +96,11 @@ def best_within(values: dict[int, float], epochs: int, finished: bool) -> float 
 
 
 def reuses_weights(run: Path) -> bool:
-    """Whether the finished run at ``run`` was evaluated on another run's weights (``weights_from``
-    in its ``result.json``) instead of training; a damaged record is an error naming the file."""
+    """Whether the run at ``run`` is evaluated on another run's weights instead of training: its
+    folder has the sweep's marker (:data:`~causaltraj.runs.WEIGHTS_FROM_FILE`, while it runs) or its
+    ``result.json`` names ``weights_from`` (a record); a damaged record is an error naming the file."""
+    if (run / WEIGHTS_FROM_FILE).is_file():
+        return True
     result = run / "result.json"
     if not result.is_file():
         return False
@@ -177,12 +181,13 @@ def main(argv: Sequence[str]) -> int:
         curves = collect(folder, args.metric)
     except ValueError as err:
         parser.error(str(err))
-    if not curves:
-        parser.error(f"{folder}: no run folder (*/*/seed*) logged {args.metric}")
-    text = curves_table(curves, args.at, args.cap)
     reused = sorted(
         {run.parent.parent.name for run in folder.glob("*/*/seed*") if run.is_dir() and reuses_weights(run)}
     )
+    if not curves:
+        only = f" (only runs on other runs' weights: {', '.join(reused)})" if reused else ""
+        parser.error(f"{folder}: no trained run folder (*/*/seed*) logged {args.metric}{only}")
+    text = curves_table(curves, args.at, args.cap)
     if reused:
         note = "evaluated on another run's weights, `--tde-from`; see that run's row"
         text += f"\n\nNot shown: {', '.join(reused)} ({note})."

@@ -23,6 +23,7 @@ from pathlib import Path
 from causaltraj.experiment.factory import build
 from causaltraj.experiment.protocol import test_metrics
 from causaltraj.experiment.record import RunRecord
+from causaltraj.runs import WEIGHTS_FROM_FILE
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
 #: wrapper state a host checkpoint cannot hold: set by the calibration, or (the counterfactual's
@@ -69,6 +70,8 @@ def tde_from_host(
             "to train the host again"
         )
     folder.mkdir(parents=True, exist_ok=True)
+    # tools (causaltraj curves) tell this folder from a training run's before its record exists
+    (folder / WEIGHTS_FROM_FILE).write_text(f"{host.folder}\n")
     here = Path.cwd()
     os.chdir(folder)
     try:

@@ -8,6 +8,7 @@ import pytest
 
 from causaltraj.cli import TOOLS
 from causaltraj.eval.learning_curves import best_within, collect, main, read_curve
+from causaltraj.runs import WEIGHTS_FROM_FILE
 
 METRIC = "val/minADE_20"
 
@@ -105,3 +106,19 @@ def test_runs_on_another_runs_weights_are_left_out_and_named(tmp_path: Path, cap
     (tde / "result.json").write_text("[1, 2")
     with pytest.raises(ValueError, match="result.json: not a run record"):
         collect(out, METRIC)
+    (tde / "result.json").write_text("[1, 2]")  # JSON, but not an object
+    with pytest.raises(ValueError, match="result.json: not a run record"):
+        collect(out, METRIC)
+    # still calibrating: no record yet, the sweep's marker says what it is
+    (tde / "result.json").unlink()
+    (tde / WEIGHTS_FROM_FILE).write_text("runs/gru/eth/seed0\n")
+    assert [c.config for c in collect(out, METRIC)] == ["gru", "gru"]
+
+
+def test_a_folder_of_reused_runs_only_says_so(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    tde = tmp_path / "sweep" / "gru_causal" / "eth" / "seed0"
+    _log(tde / "logs" / "version_0" / "metrics.csv", [(0, 0.25)])
+    (tde / WEIGHTS_FROM_FILE).write_text("runs/gru/eth/seed0\n")
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "sweep")])
+    assert "only runs on other runs' weights: gru_causal" in capsys.readouterr().err
