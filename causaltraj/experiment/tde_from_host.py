@@ -23,6 +23,7 @@ from pathlib import Path
 from causaltraj.experiment.factory import build
 from causaltraj.experiment.protocol import test_metrics
 from causaltraj.experiment.record import RunRecord
+from causaltraj.io_files import atomic_write_bytes
 from causaltraj.runs import WEIGHTS_FROM_FILE
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -71,7 +72,7 @@ def tde_from_host(
         )
     folder.mkdir(parents=True, exist_ok=True)
     # tools (causaltraj curves) tell this folder from a training run's before its record exists
-    (folder / WEIGHTS_FROM_FILE).write_text(f"{host.folder}\n")
+    atomic_write_bytes(folder / WEIGHTS_FROM_FILE, f"{host.folder}\n".encode())
     here = Path.cwd()
     os.chdir(folder)
     try:
