@@ -15,25 +15,21 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import tempfile
 import time
 
 import lightning.pytorch as pl
 import torch
-from jsonargparse import ArgumentParser
 
-from causaltraj.data.datamodule import TrajectoryDataModule
-from causaltraj.tasks import TrajectoryTask
+from causaltraj.experiment.factory import Experiment, build
 
 
-def _build(config: str, overrides: list[str], keep: bool):
-    parser = ArgumentParser()
-    parser.add_argument("--config", action="config")
-    parser.add_subclass_arguments(TrajectoryTask, "model", required=True)
-    parser.add_subclass_arguments(TrajectoryDataModule, "data", required=True)
-    parser.add_argument("--trainer", type=dict, default={})
-    cfg = parser.parse_args(["--config", config, *overrides, "--data.keep_samples_in_memory", str(keep).lower()])
-    objs = parser.instantiate_classes(cfg)
-    return objs.model, objs.data
+def _build(config: str, overrides: list[str], keep: bool, epochs: int, run_dir: str | None = None) -> Experiment:
+    """The config's task, datamodule and trainer, built as ``causaltraj fit`` builds them."""
+    quiet = ["--trainer.enable_progress_bar", "false", "--trainer.enable_model_summary", "false"]
+    extra = ["--data.keep_samples_in_memory", str(keep).lower(), "--trainer.max_epochs", str(epochs)]
+    extra += ["--trainer.num_sanity_val_steps", "0"]
+    return build(config, [*overrides, *extra, *quiet], seed=0, run_dir=run_dir)
 
 
 def _fields(batch) -> list:
@@ -51,7 +47,7 @@ def _same(a: list, b: list) -> bool:
 
 
 def loader(config: str, overrides: list[str], epochs: int, keep: bool) -> tuple[list[float], list]:
-    _, dm = _build(config, overrides, keep)
+    dm = _build(config, overrides, keep, epochs).datamodule
     dm.setup("fit")
     train = dm.train_dataloader()
     times, batches = [], []
@@ -64,31 +60,23 @@ def loader(config: str, overrides: list[str], epochs: int, keep: bool) -> tuple[
 
 
 def fit(config: str, overrides: list[str], epochs: int, keep: bool) -> tuple[list[float], list[float]]:
-    pl.seed_everything(0, verbose=False)
-    task, dm = _build(config, overrides, keep)
-    monitor = getattr(task, "lr_monitor", None) or task.default_monitor[0]  # the configs' early-stopping metric
-    times: list[float] = []
-    scores: list[float] = []
+    with tempfile.TemporaryDirectory() as run_dir:  # the config's checkpoints and logs, thrown away
+        exp = _build(config, overrides, keep, epochs, run_dir)
+        task = exp.task
+        monitor = getattr(task, "lr_monitor", None) or task.default_monitor[0]  # the configs' early-stopping metric
+        times: list[float] = []
+        scores: list[float] = []
 
-    class Clock(pl.Callback):
-        def on_train_epoch_start(self, trainer, module):
-            self.start = time.perf_counter()
+        class Clock(pl.Callback):
+            def on_train_epoch_start(self, trainer, module):
+                self.start = time.perf_counter()
 
-        def on_train_epoch_end(self, trainer, module):  # after the epoch's validation
-            times.append(time.perf_counter() - self.start)
-            scores.append(float(trainer.callback_metrics[monitor]))
+            def on_train_epoch_end(self, trainer, module):  # after the epoch's validation
+                times.append(time.perf_counter() - self.start)
+                scores.append(float(trainer.callback_metrics[monitor]))
 
-    trainer = pl.Trainer(
-        max_epochs=epochs,
-        accelerator="cpu",
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        callbacks=[Clock()],
-    )
-    trainer.fit(task, datamodule=dm)
+        exp.trainer.callbacks.append(Clock())
+        exp.trainer.fit(task, datamodule=exp.datamodule)
     return times, scores
 
 

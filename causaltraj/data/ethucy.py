@@ -210,7 +210,7 @@ class EthUcyDataModule(TrajectoryDataModule):
             error naming file, line and pedestrian (default 12, :mod:`causaltraj.data.plausibility`;
             ``None``: no check).
         keep_samples_in_memory: keep each sample after its first load (exact: samples are
-            deterministic, augmentation is per batch; ~5 kB a sample), so that later epochs skip
+            deterministic, augmentation is per batch; 3–4 kB of tensors a sample), so that later epochs skip
             building them.
         batch_size: samples per batch; ``**kwargs``: the loader and transform options of
             :class:`~causaltraj.data.datamodule.TrajectoryDataModule`.

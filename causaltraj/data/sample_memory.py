@@ -9,7 +9,7 @@ batches, bit for bit, and training consumes the same random numbers. Collation c
 into new batch tensors, so nothing downstream can alter a kept sample.
 
 Not for datasets that draw random numbers in ``__getitem__`` or whose samples are large (BEV
-rasters, long map polylines); memory is about the samples' tensor bytes (ETH/UCY: ~5 kB a sample).
+rasters, long map polylines); memory is about the samples' tensor bytes (ETH/UCY 3.2 kB, ApolloScape 3.9 kB a sample).
 """
 
 from __future__ import annotations

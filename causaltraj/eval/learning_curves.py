@@ -110,12 +110,17 @@ def reuses_weights(run: Path) -> bool:
         raise ValueError(f"{result}: not a run record (a JSON object): {err}") from err
 
 
-def collect(folder: Path, metric: str) -> list[RunCurve]:
+def collect(folder: Path, metric: str, reused: set[str] | None = None) -> list[RunCurve]:
     """Every run folder under ``folder`` (``<config>/<axis>/seed<k>``) that trained and has a value
-    of ``metric`` (runs on another run's weights are left out, :func:`reuses_weights`)."""
+    of ``metric``; runs on another run's weights (:func:`reuses_weights`) are left out, their
+    configs added to ``reused`` when given."""
     curves = []
     for run in sorted(folder.glob("*/*/seed*")):
-        if not run.is_dir() or reuses_weights(run):
+        if not run.is_dir():
+            continue
+        if reuses_weights(run):
+            if reused is not None:
+                reused.add(run.parent.parent.name)
             continue
         values = read_curve(run, metric)
         if values:
@@ -178,12 +183,11 @@ def main(argv: Sequence[str]) -> int:
     if any(k < 1 for k in args.at):
         parser.error(f"--at {args.at}: epoch budgets count from 1")
     try:
-        curves = collect(folder, args.metric)
+        skipped: set[str] = set()
+        curves = collect(folder, args.metric, skipped)
     except ValueError as err:
         parser.error(str(err))
-    reused = sorted(
-        {run.parent.parent.name for run in folder.glob("*/*/seed*") if run.is_dir() and reuses_weights(run)}
-    )
+    reused = sorted(skipped)
     if not curves:
         only = f" (only runs on other runs' weights: {', '.join(reused)})" if reused else ""
         parser.error(f"{folder}: no trained run folder (*/*/seed*) logged {args.metric}{only}")
