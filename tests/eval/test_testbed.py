@@ -2,6 +2,8 @@
 
 import csv
 import json
+import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,8 @@ import torch
 
 from causaltraj.eval import testbed
 from causaltraj.eval.testbed import GROUP_NAMES, TestbedSize, main, report
+
+_IMPORTED_AT = time.time()  # before any run of this module records a commit
 
 TINY = [
     "--num-train",
@@ -233,6 +237,23 @@ def test_methods_about_the_map_are_skipped_for_a_host_that_reads_none():
     assert all(applicable(METHODS[m], "pgp") for m in ("backdoor_strata", "map_blind", "tde"))
 
 
+def _git(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["git", *args], cwd=Path(testbed.__file__).parent, text=True, capture_output=True)
+
+
+def _is_the_imported_commit(recorded: str | None) -> bool:
+    """Whether ``recorded`` is this checkout's HEAD, or (when someone committed while the suite ran) an
+    ancestor of HEAD that was HEAD when this test module was imported."""
+    head = _git("rev-parse", "--short", "HEAD").stdout.strip() or None
+    if recorded == head or recorded is None or head is None:
+        return recorded == head
+    # a commit made after import moved HEAD on; the recorded one must then be the commit just before
+    # the first of those later commits
+    later = _git("log", f"--since=@{int(_IMPORTED_AT)}", "--format=%h", f"{recorded}..HEAD").stdout.split()
+    ahead = _git("rev-list", "--count", f"{recorded}..HEAD").stdout.strip()
+    return _git("merge-base", "--is-ancestor", recorded, "HEAD").returncode == 0 and ahead == str(len(later))
+
+
 def test_tde_alpha_curves_score_the_saved_weights_at_every_alpha(tmp_path):
     """α = the one validation chose reproduces the run's recorded test metric from its saved weights;
     α = 0 is the factual model, scored independently; a rerun reads the stored curve."""
@@ -245,15 +266,7 @@ def test_tde_alpha_curves_score_the_saved_weights_at_every_alpha(tmp_path):
     erm = json.loads((out / "map_confounded/erm/seed_0/result.json").read_text())
     # the run records the commit of the code it imported (git's own answer for this checkout), with
     # no environment variable set by whoever started it
-    import subprocess
-
-    head = (
-        subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(testbed.__file__).parent, text=True, capture_output=True
-        ).stdout.strip()
-        or None
-    )
-    assert record["commit"] == head
+    assert _is_the_imported_commit(record["commit"])
     chosen = curve["alphas"].index(record["fit"]["tde_alpha"])
     assert curve["scores"][chosen]["overall"] == pytest.approx(record["test"]["overall"]["minADE_1"], rel=1e-6)
     # trained factual-only from the same seed: at α = 0 the TDE wrapper is the plain host
