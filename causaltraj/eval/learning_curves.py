@@ -18,6 +18,9 @@ continues in a new version; the test's version has no validation rows. A run sti
 ``–`` beyond its last epoch; a finished one (``result.json``) that stopped early keeps its best value.
 A run evaluated on another run's weights (``causaltraj sweep --tde-from``: its record names them in
 ``weights_from``) trained nothing, so it has no curve of its own; the table leaves it out and says so.
+Without ``--metric`` the curve is the metric the runs stopped early on, as their records name it
+(``val_monitor`` in ``result.json``: ``val/minADE_20`` on ETH/UCY, ``val/WSADE`` on ApolloScape);
+``val/minADE_20`` while no run has finished.
 
 Example::
 
@@ -110,6 +113,26 @@ def reuses_weights(run: Path) -> bool:
         raise ValueError(f"{result}: not a run record (a JSON object): {err}") from err
 
 
+DEFAULT_METRIC = "val/minADE_20"
+
+
+def recorded_monitor(folder: Path) -> str | None:
+    """The validation metric the finished runs under ``folder`` stopped early on (their records'
+    ``val_monitor``); ``None`` when no record names one, an error when they name different ones."""
+    monitors: dict[str, Path] = {}
+    for result in sorted(folder.glob("*/*/seed*/result.json")):
+        try:
+            monitor = json.loads(result.read_text()).get("val_monitor")
+        except (json.JSONDecodeError, AttributeError) as err:
+            raise ValueError(f"{result}: not a run record (a JSON object): {err}") from err
+        if monitor:
+            monitors.setdefault(str(monitor), result)
+    if len(monitors) > 1:
+        found = ", ".join(f"{m} ({path})" for m, path in monitors.items())
+        raise ValueError(f"{folder}: its runs stopped early on different metrics (val_monitor): {found}; give --metric")
+    return next(iter(monitors), None)
+
+
 def collect(folder: Path, metric: str, reused: set[str] | None = None) -> list[RunCurve]:
     """Every run folder under ``folder`` (``<config>/<axis>/seed<k>``) that trained and has a value
     of ``metric``; runs on another run's weights (:func:`reuses_weights`) are left out, their
@@ -172,7 +195,11 @@ def curves_table(curves: Sequence[RunCurve], at: Sequence[int], cap: int) -> str
 def main(argv: Sequence[str]) -> int:
     parser = ToolParser(prog="causaltraj curves", description=__doc__.split("\n\n")[0])
     parser.add_argument("folder", help="a causaltraj sweep --out folder, or its records (scripts/records.sh keep)")
-    parser.add_argument("--metric", default="val/minADE_20", help="the logged validation metric (default: %(default)s)")
+    parser.add_argument(
+        "--metric",
+        default=None,
+        help="the logged validation metric (default: the early-stopping metric their records name)",
+    )
     parser.add_argument("--at", type=int, nargs="+", default=[10, 20, 30, 40, 50, 60], help="epoch budgets (from 1)")
     parser.add_argument("--cap", type=int, default=60, help="the configs' max_epochs (default: %(default)s)")
     parser.add_argument("--out", default=None, help="also write the table to this markdown file")
@@ -183,14 +210,15 @@ def main(argv: Sequence[str]) -> int:
     if any(k < 1 for k in args.at):
         parser.error(f"--at {args.at}: epoch budgets count from 1")
     try:
+        metric = args.metric or recorded_monitor(folder) or DEFAULT_METRIC
         skipped: set[str] = set()
-        curves = collect(folder, args.metric, skipped)
+        curves = collect(folder, metric, skipped)
     except ValueError as err:
         parser.error(str(err))
     reused = sorted(skipped)
     if not curves:
         only = f" (only runs on other runs' weights: {', '.join(reused)})" if reused else ""
-        parser.error(f"{folder}: no trained run folder (*/*/seed*) logged {args.metric}{only}")
+        parser.error(f"{folder}: no trained run folder (*/*/seed*) logged {metric}{only}; another metric: --metric")
     text = curves_table(curves, args.at, args.cap)
     if reused:
         note = "evaluated on another run's weights, `--tde-from`; see that run's row"

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from causaltraj.cli import TOOLS
-from causaltraj.eval.learning_curves import best_within, collect, main, read_curve
+from causaltraj.eval.learning_curves import best_within, collect, main, read_curve, recorded_monitor
 from causaltraj.runs import WEIGHTS_FROM_FILE
 
 METRIC = "val/minADE_20"
@@ -122,3 +122,25 @@ def test_a_folder_of_reused_runs_only_says_so(tmp_path: Path, capsys: pytest.Cap
     with pytest.raises(SystemExit):
         main([str(tmp_path / "sweep")])
     assert "only runs on other runs' weights: gru_causal" in capsys.readouterr().err
+
+
+def test_the_default_metric_is_the_one_the_runs_stopped_early_on(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "sweep"
+    run = out / "gru" / "all" / "seed0"
+    run.mkdir(parents=True)
+    (run / "logs" / "version_0").mkdir(parents=True)
+    (run / "logs" / "version_0" / "metrics.csv").write_text("epoch,step,val/WSADE\n0,9,1.5\n1,19,1.25\n")
+    assert recorded_monitor(out) is None  # still training: the ETH/UCY metric, which it did not log
+    with pytest.raises(SystemExit):
+        main([str(out)])
+    assert "logged val/minADE_20" in capsys.readouterr().err
+    (run / "result.json").write_text('{"val_monitor": "val/WSADE"}')
+    assert recorded_monitor(out) == "val/WSADE"
+    assert main([str(out), "--at", "1", "2", "--cap", "2"]) == 0
+    assert "| gru | all | 0 | 1.500 | 1.250 | 1.250 |" in capsys.readouterr().out
+    other = out / "cslstm" / "all" / "seed0"
+    other.mkdir(parents=True)
+    (other / "result.json").write_text('{"val_monitor": "val/minADE_20"}')
+    with pytest.raises(ValueError, match="stopped early on different metrics.*val/minADE_20.*cslstm.*val/WSADE.*gru"):
+        recorded_monitor(out)
+    assert main([str(out), "--metric", "val/WSADE", "--at", "1"]) == 0  # named: no need to agree
