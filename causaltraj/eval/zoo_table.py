@@ -23,6 +23,11 @@ Per config:
 Then the paired differences of ``X_causal − X`` (and any ``--pairs``) over runs with the same seed
 and axis value, with the sign test (:func:`causaltraj.eval.sweep.paired_differences`).
 
+For TDE wrappers whose records hold their calibration (``tde_scores``), a last table says how the
+validation error responds to removing the counterfactual's effect: per config, the mean over runs
+of the validation minADE (all modes) at α = 0 (the host's own prediction) and its mean change at
+each larger α, and in how many runs validation chose an α above 0.
+
 ``--splits`` adds one row per model and split over the runs finished so far (mean ± std over their
 seeds), for a table still being made.
 
@@ -118,7 +123,51 @@ def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
         markdown_table(head, rows),
     ]
     pairs = paired_differences(records, default_pairs(records), metrics)
-    return "\n".join(lines) + "\n" + pairs
+    tde = tde_response_table(records)
+    return "\n".join(lines) + "\n" + pairs + (f"\n{tde}\n" if tde else "")
+
+
+def tde_response_table(records: Sequence[RunRecord]) -> str:
+    """Markdown: per TDE config with recorded calibrations, the validation minADE (metres, all modes)
+    at α = 0, its mean change at each other candidate α, and the runs whose choice was above 0;
+    ``""`` when no record holds a calibration. Runs calibrated over other candidates are an error."""
+    by_config: dict[str, list[RunRecord]] = {}
+    for r in records:
+        if r.tde_scores:
+            by_config.setdefault(Path(r.config).stem, []).append(r)
+    if not by_config:
+        return ""
+    rows, alphas = [], None
+    for name, rs in by_config.items():
+        grid = sorted(rs[0].tde_scores or {}, key=float)
+        for r in rs:
+            if sorted(r.tde_scores or {}, key=float) != grid:
+                raise ValueError(
+                    f"{r.folder}: calibrated over α {sorted(r.tde_scores or {}, key=float)}, others over {grid}"
+                )
+        if alphas is None:
+            alphas = grid
+        elif grid != alphas:
+            raise ValueError(f"{name}: calibrated over α {grid}, other configs over {alphas}")
+        if float(grid[0]) != 0.0:
+            raise ValueError(f"{name}: its candidates {grid} lack α = 0, the host's own prediction")
+        base = [(r.tde_scores or {})[grid[0]] for r in rs]
+        changes = [statistics.mean((r.tde_scores or {})[a] - b for r, b in zip(rs, base)) for a in grid[1:]]
+        chosen = sum(1 for r in rs if (r.tde_alpha or 0.0) > 0)
+        rows.append(
+            [
+                name,
+                str(len(rs)),
+                f"{statistics.mean(base):.3f}",
+                *(f"{c:+.3f}" for c in changes),
+                f"{chosen} of {len(rs)}",
+            ]
+        )
+    head = ["model", "runs", "val minADE at α = 0", *(f"change at α = {a}" for a in (alphas or [])[1:]), "chose α > 0"]
+    return (
+        "The counterfactual's removal on validation (the TDE calibration of each run; mean over runs):\n\n"
+        + markdown_table(head, rows)
+    )
 
 
 def split_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
@@ -163,7 +212,10 @@ def main(argv: Sequence[str]) -> int:
     if missing:
         known = sorted({m for r in records for m in r.metrics})
         parser.error(f"{folder}: no run reports {missing}; the runs report {known}")
-    text = zoo_table(records, args.metrics)
+    try:
+        text = zoo_table(records, args.metrics)
+    except ValueError as err:
+        parser.error(f"{folder}: {err}")
     if args.splits:
         text += "\nPer split, the runs finished so far:\n\n" + split_table(records, args.metrics) + "\n"
     if args.out:

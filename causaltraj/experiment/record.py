@@ -57,7 +57,9 @@ class RunRecord:
     (the run's folder), ``resumed`` (the fit continued from
     ``last.ckpt``), ``commit`` (of the code that ran), ``error`` (one line, for a failed run),
     ``weights_from`` (the folder of the run whose trained weights this one reuses, e.g. a TDE
-    wrapper evaluated on its host's checkpoint) and ``tde_alpha`` (the α its calibration chose).
+    wrapper evaluated on its host's checkpoint), ``tde_alpha`` (the α its calibration chose) and
+    ``tde_scores`` (that calibration's score of every candidate: α written as text, e.g. ``"0.25"``
+    → validation minADE over all modes in metres, of the weights the run tested).
     """
 
     name: str
@@ -83,6 +85,7 @@ class RunRecord:
     error: str | None = None
     weights_from: str | None = None
     tde_alpha: float | None = None
+    tde_scores: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (every field)."""
@@ -97,6 +100,8 @@ class RunRecord:
         values.setdefault("name", Path(str(data.get("config", ""))).stem)
         values.setdefault("config", "")
         values["metrics"] = {k: float(v) for k, v in (values.get("metrics") or {}).items()}
+        if values.get("tde_scores") is not None:
+            values["tde_scores"] = {str(k): float(v) for k, v in values["tde_scores"].items()}
         return cls(**values)
 
     def to_json(self) -> str:

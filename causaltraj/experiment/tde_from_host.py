@@ -54,8 +54,9 @@ def tde_from_host(
     """Evaluate ``config`` (a ``CausalWrapper`` with ``combine: tde``) on the weights of the
     finished ``host`` run; returns and stores the record as ``folder/result.json`` (returned as it
     is when that exists). ``epochs`` and ``best_epoch`` are the host's, ``fit_seconds`` the
-    calibration's wall time, ``weights_from`` the host run's folder; ``val_score`` is the
-    validation metric of the calibrated model.
+    calibration's wall time, ``weights_from`` the host run's folder, ``tde_scores`` the
+    calibration's score of every candidate α; ``val_score`` is the validation metric of the
+    calibrated model.
 
     Raises ``ValueError`` when ``config`` is not a TDE wrapper, when the host run has no tested
     checkpoint, or when its weights do not fit the wrapper's host (another architecture)."""
@@ -120,6 +121,7 @@ def tde_from_host(
             val_score=float(score) if score is not None else None,
             weights_from=host.folder,
             tde_alpha=float(model.tde_alpha),
+            tde_scores={f"{alpha:g}": float(score) for alpha, score in (task.tde_scores or {}).items()},
             params=sum(p.numel() for p in model.parameters()),
         )
         record.metrics = test_metrics(tester, str(ckpt), drop_loss=False, verbose=True)

@@ -43,6 +43,10 @@ def test_sweep_tde_from_reuses_the_host_weights(tmp_path):
     got = json.loads((out / "gru_causal" / "all" / "seed0" / "result.json").read_text())
     assert got["weights_from"] == host["folder"] and got["epochs"] == host["epochs"]
     assert got["tde_alpha"] is not None and got["val_monitor"] and got["val_score"] is not None
+    # the calibration's whole curve is recorded, and the chosen α is its lowest point (ties: smaller α)
+    scores = {float(a): v for a, v in got["tde_scores"].items()}
+    assert sorted(scores) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert got["tde_alpha"] == min(scores, key=lambda a: (scores[a], a))
     assert (out / "gru_causal" / "all" / "seed0" / "checkpoints" / "tde.ckpt").is_file()
     assert "| gru_causal − gru | minADE_5 | 2 |" in (out / "summary.md").read_text()  # paired as any X / X_causal
     # α fixed at 0: the wrapper is its host, so every test metric equals the host run's
@@ -53,6 +57,7 @@ def test_sweep_tde_from_reuses_the_host_weights(tmp_path):
     at_zero = json.loads((zero / "gru_causal" / "all" / "seed0" / "result.json").read_text())
     host0 = json.loads((zero / "gru" / "all" / "seed0" / "result.json").read_text())
     assert at_zero["tde_alpha"] == 0.0 and at_zero["metrics"] == host0["metrics"]
+    assert list(at_zero["tde_scores"]) == ["0"]
 
 
 def test_tde_from_refuses_what_it_cannot_reuse(tmp_path):

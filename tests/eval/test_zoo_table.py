@@ -9,6 +9,7 @@ import pytest
 
 from causaltraj.eval.zoo_table import complete_seed_means, main, zoo_table
 from causaltraj.experiment import RunRecord
+from causaltraj.experiment.record import load_records
 
 SCENES = ("eth", "hotel", "univ")
 
@@ -109,3 +110,47 @@ def test_the_split_rows_cover_unfinished_seeds(tmp_path, capsys):
     eth = [values[s, "eth"] for s in range(4)]
     assert f"{statistics.mean(univ):.3f} ± {statistics.stdev(univ):.3f}" in rows["univ"]
     assert "| 0 1 2 3 |" in rows["eth"] and f"{statistics.mean(eth):.3f} ± {statistics.stdev(eth):.3f}" in rows["eth"]
+
+
+def test_the_counterfactuals_removal_on_validation_is_tabulated(tmp_path, capsys):
+    out, _ = _folder(tmp_path)
+    assert "removal on validation" not in zoo_table(
+        load_records(sorted(out.glob("*/*/seed*/result.json"))), ["minADE_20"]
+    )
+    curves = {  # two runs of the TDE wrapper: the error grows with α in one, dips at α = 0.5 in the other
+        0: {"0": 0.30, "0.5": 0.32, "1": 0.40},
+        1: {"0": 0.20, "0.5": 0.19, "1": 0.26},
+    }
+    for seed, scores in curves.items():
+        alpha = min(scores, key=lambda a: (scores[a], float(a)))
+        _record(
+            tmp_path / "tde",
+            "gru_causal",
+            "eth",
+            seed,
+            0.3,
+            weights_from="x/gru/eth/seed0",
+            tde_alpha=float(alpha),
+            tde_scores=scores,
+        )
+    assert main([str(tmp_path / "tde"), "--metrics", "minADE_20"]) == 0
+    section = capsys.readouterr().out.split("removal on validation")[1]
+    row = next(line for line in section.splitlines() if line.startswith("| gru_causal |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # α = 0: mean 0.25; changes ((0.32 − 0.30) + (0.19 − 0.20)) / 2 = +0.005 and
+    # ((0.40 − 0.30) + (0.26 − 0.20)) / 2 = +0.080
+    assert cells == ["gru_causal", "2", "0.250", "+0.005", "+0.080", "1 of 2"]
+    # a record calibrated over other candidates cannot share the columns
+    _record(
+        tmp_path / "tde",
+        "gru_causal",
+        "hotel",
+        0,
+        0.3,
+        weights_from="x/gru/hotel/seed0",
+        tde_alpha=0.0,
+        tde_scores={"0": 0.3, "0.25": 0.4},
+    )
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "tde"), "--metrics", "minADE_20"])
+    assert "calibrated over α ['0', '0.25']" in capsys.readouterr().err
