@@ -230,6 +230,14 @@ def paired_differences(records: Sequence[RunRecord], pairs: Sequence[tuple[str, 
     )
 
 
+def parse_pair(spec: str) -> tuple[str, str]:
+    """``"BASE:OTHER"`` (two config names, file stems) → ``(BASE, OTHER)``; anything else is an error."""
+    base, sep, other = spec.partition(":")
+    if not sep or not base or not other or ":" in other:
+        raise ValueError(f"--pairs takes BASE:OTHER config names (file stems), got {spec!r}")
+    return base, other
+
+
 def default_pairs(records: Sequence[RunRecord]) -> list[tuple[str, str]]:
     """``(X, X_causal)`` for every config ``X_causal`` whose ``X`` also has runs."""
     names = {Path(r.config).stem for r in records}
@@ -271,11 +279,10 @@ def main(argv: Sequence[str]) -> int:
     )
     parser.add_argument("--out", default="runs/sweep")
     args = parser.parse_args(argv)
-    pairs: list[tuple[str, str]] = []
-    for spec in args.pairs:
-        if spec.count(":") != 1 or not all(spec.split(":")):
-            parser.error(f"--pairs takes BASE:OTHER config names (file stems), got {spec!r}")
-        pairs.append(tuple(spec.split(":")))  # type: ignore[arg-type]
+    try:
+        pairs = [parse_pair(spec) for spec in args.pairs]
+    except ValueError as err:
+        parser.error(str(err))
     axis_name, values = None, [""]
     if args.axis:
         if "=" not in args.axis:

@@ -20,7 +20,7 @@ Per config:
 * ``weights from``: the config whose trained runs a row reuses (a TDE wrapper evaluated on its
   host's weights, ``causaltraj sweep --tde-from``), with the mean α its calibration chose.
 
-Then the paired differences of ``X_causal − X`` (and any ``--pairs``) over runs with the same seed
+Then the paired differences of ``X_causal − X`` (and any ``--pairs BASE:OTHER``) over runs with the same seed
 and axis value, with the sign test (:func:`causaltraj.eval.sweep.paired_differences`).
 
 For TDE wrappers whose records hold their calibration (``tde_scores``), a last table says how the
@@ -42,7 +42,7 @@ import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
-from causaltraj.eval.sweep import default_pairs, paired_differences
+from causaltraj.eval.sweep import default_pairs, paired_differences, parse_pair
 from causaltraj.eval.tables import atomic_write_text, markdown_table
 from causaltraj.experiment.record import RunRecord, load_records
 from causaltraj.tool_args import ToolParser
@@ -76,8 +76,9 @@ def complete_seed_means(records: Sequence[RunRecord], axis_values: Sequence[str]
     ]
 
 
-def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
-    """Markdown: the per-model table, then the paired differences (see the module docstring)."""
+def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str], pairs: Sequence[tuple[str, str]] = ()) -> str:
+    """Markdown: the per-model table, then the paired differences of every ``X_causal − X`` and of
+    ``pairs`` (``(BASE, OTHER)`` config names), then the TDE response (see the module docstring)."""
     if not records:
         raise ValueError("no finished runs: nothing to tabulate")
     axis_values = sorted({r.axis for r in records})
@@ -122,9 +123,9 @@ def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
         "",
         markdown_table(head, rows),
     ]
-    pairs = paired_differences(records, default_pairs(records), metrics)
+    differences = paired_differences(records, list(dict.fromkeys([*default_pairs(records), *pairs])), metrics)
     tde = tde_response_table(records)
-    return "\n".join(lines) + "\n" + pairs + (f"\n{tde}\n" if tde else "")
+    return "\n".join(lines) + "\n" + differences + (f"\n{tde}\n" if tde else "")
 
 
 def tde_response_table(records: Sequence[RunRecord]) -> str:
@@ -196,6 +197,13 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--configs", nargs="*", default=None, help="only these configs (file stems), in this order")
     parser.add_argument("--out", default=None, help="also write the table to this markdown file")
     parser.add_argument(
+        "--pairs",
+        nargs="*",
+        default=[],
+        metavar="BASE:OTHER",
+        help="config pairs to compare run by run, besides every X / X_causal pair",
+    )
+    parser.add_argument(
         "--splits", action="store_true", help="then one row per model and split, over the runs finished so far"
     )
     args = parser.parse_args(list(argv))
@@ -213,7 +221,7 @@ def main(argv: Sequence[str]) -> int:
         known = sorted({m for r in records for m in r.metrics})
         parser.error(f"{folder}: no run reports {missing}; the runs report {known}")
     try:
-        text = zoo_table(records, args.metrics)
+        text = zoo_table(records, args.metrics, [parse_pair(spec) for spec in args.pairs])
     except ValueError as err:
         parser.error(f"{folder}: {err}")
     if args.splits:

@@ -154,3 +154,16 @@ def test_the_counterfactuals_removal_on_validation_is_tabulated(tmp_path, capsys
     with pytest.raises(SystemExit):
         main([str(tmp_path / "tde"), "--metrics", "minADE_20"])
     assert "calibrated over α ['0', '0.25']" in capsys.readouterr().err
+
+
+def test_pairs_beyond_the_plug_in_twins_are_compared_run_by_run(tmp_path, capsys):
+    out, _ = _folder(tmp_path)
+    assert main([str(out), "--metrics", "minADE_20", "--pairs", "gru_causal:gru", "gru:gru_causal"]) == 0
+    text = capsys.readouterr().out
+    # the reversed pair: gru is higher in the 6 of 9 pairs where the plug-in was lower
+    reverse = next(line for line in text.splitlines() if line.startswith("| gru − gru_causal |"))
+    assert "| 9 |" in reverse and "| 3 / 9 |" in reverse
+    assert sum(line.startswith("| gru_causal − gru |") for line in text.splitlines()) == 1  # given twice, once
+    with pytest.raises(SystemExit):
+        main([str(out), "--metrics", "minADE_20", "--pairs", "gru"])
+    assert "--pairs takes BASE:OTHER config names (file stems), got 'gru'" in capsys.readouterr().err
