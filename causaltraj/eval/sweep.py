@@ -38,6 +38,7 @@ assumed; with 15 pairs, 12 of 15 gives p = 0.035).
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import re
@@ -230,6 +231,18 @@ def paired_differences(records: Sequence[RunRecord], pairs: Sequence[tuple[str, 
     )
 
 
+def add_pairs_argument(parser: argparse.ArgumentParser) -> None:
+    """``--pairs BASE:OTHER ...``, as ``causaltraj sweep`` and ``causaltraj zoo`` take it (read each
+    with :func:`parse_pair`)."""
+    parser.add_argument(
+        "--pairs",
+        nargs="*",
+        default=[],
+        metavar="BASE:OTHER",
+        help="config pairs to compare run by run, besides every X / X_causal pair",
+    )
+
+
 def parse_pair(spec: str) -> tuple[str, str]:
     """``"BASE:OTHER"`` (two config names, file stems) → ``(BASE, OTHER)``; anything else is an error."""
     base, sep, other = spec.partition(":")
@@ -262,13 +275,7 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--max-time", default=None, help="Lightning max_time per fit, DD:HH:MM:SS")
     parser.add_argument("--test-overrides", nargs="*", default=[], help="extra overrides for the test run only")
     parser.add_argument("--metrics", nargs="*", default=None, help="test metrics to tabulate (default: all)")
-    parser.add_argument(
-        "--pairs",
-        nargs="*",
-        default=[],
-        metavar="BASE:OTHER",
-        help="config pairs to compare run by run, besides every X / X_causal pair",
-    )
+    add_pairs_argument(parser)
     parser.add_argument(
         "--tde-from",
         default=None,

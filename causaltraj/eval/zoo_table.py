@@ -42,7 +42,7 @@ import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
-from causaltraj.eval.sweep import default_pairs, paired_differences, parse_pair
+from causaltraj.eval.sweep import add_pairs_argument, default_pairs, paired_differences, parse_pair
 from causaltraj.eval.tables import atomic_write_text, markdown_table
 from causaltraj.experiment.record import RunRecord, load_records
 from causaltraj.tool_args import ToolParser
@@ -196,13 +196,7 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--metrics", nargs="+", required=True, help="test metrics to tabulate, e.g. minADE_20")
     parser.add_argument("--configs", nargs="*", default=None, help="only these configs (file stems), in this order")
     parser.add_argument("--out", default=None, help="also write the table to this markdown file")
-    parser.add_argument(
-        "--pairs",
-        nargs="*",
-        default=[],
-        metavar="BASE:OTHER",
-        help="config pairs to compare run by run, besides every X / X_causal pair",
-    )
+    add_pairs_argument(parser)
     parser.add_argument(
         "--splits", action="store_true", help="then one row per model and split, over the runs finished so far"
     )

@@ -146,3 +146,11 @@ def test_paired_differences_match_runs_by_seed_and_axis():
     assert cells[5] == f"{100 * statistics.mean(diffs) / statistics.mean([1.0, 2.0, 1.5]):+.1f} %"
     assert cells[6] == "1 / 2" and cells[7] == f"{sign_test_p(1, 2):.3g}"  # the tie is dropped
     assert paired_differences(recs, [("m", "absent")], ["ade"]) == ""
+
+
+@pytest.mark.parametrize("spec", ["gru", "gru:", ":gru", "a:b:c"])
+def test_a_pair_that_is_not_base_colon_other_is_refused_before_any_run(tmp_path, capsys, spec):
+    with pytest.raises(SystemExit):
+        main(["--configs", "configs/synthetic/gru.yaml", "--out", str(tmp_path / "out"), "--pairs", spec])
+    assert f"--pairs takes BASE:OTHER config names (file stems), got {spec!r}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
