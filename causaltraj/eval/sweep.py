@@ -232,11 +232,20 @@ def paired_differences(records: Sequence[RunRecord], pairs: Sequence[tuple[str, 
 
 
 def add_pairs_argument(parser: argparse.ArgumentParser) -> None:
-    """``--pairs BASE:OTHER ...``, as ``causaltraj sweep`` and ``causaltraj zoo`` take it (read each
-    with :func:`parse_pair`)."""
+    """``--pairs BASE:OTHER ...``, as ``causaltraj sweep`` and ``causaltraj zoo`` take it: each is
+    read with :func:`parse_pair` while the arguments are parsed, so ``args.pairs`` holds
+    ``(BASE, OTHER)`` tuples and a malformed pair is a usage error before anything runs."""
+
+    def pair(spec: str) -> tuple[str, str]:
+        try:
+            return parse_pair(spec)
+        except ValueError as err:  # argparse keeps an ArgumentTypeError's own message
+            raise argparse.ArgumentTypeError(str(err)) from None
+
     parser.add_argument(
         "--pairs",
         nargs="*",
+        type=pair,
         default=[],
         metavar="BASE:OTHER",
         help="config pairs to compare run by run, besides every X / X_causal pair",
@@ -247,7 +256,7 @@ def parse_pair(spec: str) -> tuple[str, str]:
     """``"BASE:OTHER"`` (two config names, file stems) → ``(BASE, OTHER)``; anything else is an error."""
     base, sep, other = spec.partition(":")
     if not sep or not base or not other or ":" in other:
-        raise ValueError(f"--pairs takes BASE:OTHER config names (file stems), got {spec!r}")
+        raise ValueError(f"expected BASE:OTHER, two config names (file stems), got {spec!r}")
     return base, other
 
 
@@ -286,10 +295,7 @@ def main(argv: Sequence[str]) -> int:
     )
     parser.add_argument("--out", default="runs/sweep")
     args = parser.parse_args(argv)
-    try:
-        pairs = [parse_pair(spec) for spec in args.pairs]
-    except ValueError as err:
-        parser.error(str(err))
+    pairs: list[tuple[str, str]] = args.pairs
     axis_name, values = None, [""]
     if args.axis:
         if "=" not in args.axis:

@@ -42,7 +42,7 @@ import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
-from causaltraj.eval.sweep import add_pairs_argument, default_pairs, paired_differences, parse_pair
+from causaltraj.eval.sweep import add_pairs_argument, default_pairs, paired_differences
 from causaltraj.eval.tables import atomic_write_text, markdown_table
 from causaltraj.experiment.record import RunRecord, load_records
 from causaltraj.tool_args import ToolParser
@@ -132,36 +132,35 @@ def tde_response_table(records: Sequence[RunRecord]) -> str:
     """Markdown: per TDE config with recorded calibrations, the validation minADE (metres, all modes)
     at α = 0, its mean change at each other candidate α, and the runs whose choice was above 0;
     ``""`` when no record holds a calibration. Runs calibrated over other candidates are an error."""
-    by_config: dict[str, list[RunRecord]] = {}
+    # per config: each calibrated run with its curve (α text → score)
+    by_config: dict[str, list[tuple[RunRecord, dict[str, float]]]] = {}
     for r in records:
         if r.tde_scores:
-            by_config.setdefault(Path(r.config).stem, []).append(r)
+            by_config.setdefault(Path(r.config).stem, []).append((r, r.tde_scores))
     if not by_config:
         return ""
     rows, alphas = [], None
-    for name, rs in by_config.items():
-        grid = sorted(rs[0].tde_scores or {}, key=float)
-        for r in rs:
-            if sorted(r.tde_scores or {}, key=float) != grid:
-                raise ValueError(
-                    f"{r.folder}: calibrated over α {sorted(r.tde_scores or {}, key=float)}, others over {grid}"
-                )
+    for name, runs in by_config.items():
+        grid = sorted(runs[0][1], key=float)
+        for r, scores in runs:
+            if sorted(scores, key=float) != grid:
+                raise ValueError(f"{r.folder}: calibrated over α {sorted(scores, key=float)}, others over {grid}")
         if alphas is None:
             alphas = grid
         elif grid != alphas:
             raise ValueError(f"{name}: calibrated over α {grid}, other configs over {alphas}")
         if float(grid[0]) != 0.0:
             raise ValueError(f"{name}: its candidates {grid} lack α = 0, the host's own prediction")
-        base = [(r.tde_scores or {})[grid[0]] for r in rs]
-        changes = [statistics.mean((r.tde_scores or {})[a] - b for r, b in zip(rs, base)) for a in grid[1:]]
-        chosen = sum(1 for r in rs if (r.tde_alpha or 0.0) > 0)
+        base = [scores[grid[0]] for _, scores in runs]
+        changes = [statistics.mean(scores[a] - b for (_, scores), b in zip(runs, base)) for a in grid[1:]]
+        chosen = sum(1 for r, _ in runs if (r.tde_alpha or 0.0) > 0)
         rows.append(
             [
                 name,
-                str(len(rs)),
+                str(len(runs)),
                 f"{statistics.mean(base):.3f}",
                 *(f"{c:+.3f}" for c in changes),
-                f"{chosen} of {len(rs)}",
+                f"{chosen} of {len(runs)}",
             ]
         )
     head = ["model", "runs", "val minADE at α = 0", *(f"change at α = {a}" for a in (alphas or [])[1:]), "chose α > 0"]
@@ -215,7 +214,7 @@ def main(argv: Sequence[str]) -> int:
         known = sorted({m for r in records for m in r.metrics})
         parser.error(f"{folder}: no run reports {missing}; the runs report {known}")
     try:
-        text = zoo_table(records, args.metrics, [parse_pair(spec) for spec in args.pairs])
+        text = zoo_table(records, args.metrics, args.pairs)
     except ValueError as err:
         parser.error(f"{folder}: {err}")
     if args.splits:

@@ -152,5 +152,6 @@ def test_paired_differences_match_runs_by_seed_and_axis():
 def test_a_pair_that_is_not_base_colon_other_is_refused_before_any_run(tmp_path, capsys, spec):
     with pytest.raises(SystemExit):
         main(["--configs", "configs/synthetic/gru.yaml", "--out", str(tmp_path / "out"), "--pairs", spec])
-    assert f"--pairs takes BASE:OTHER config names (file stems), got {spec!r}" in capsys.readouterr().err
+    expected = f"argument --pairs: expected BASE:OTHER, two config names (file stems), got {spec!r}"
+    assert expected in capsys.readouterr().err
     assert not (tmp_path / "out").exists()

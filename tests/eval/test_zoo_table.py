@@ -166,4 +166,4 @@ def test_pairs_beyond_the_plug_in_twins_are_compared_run_by_run(tmp_path, capsys
     assert sum(line.startswith("| gru_causal − gru |") for line in text.splitlines()) == 1  # given twice, once
     with pytest.raises(SystemExit):
         main([str(out), "--metrics", "minADE_20", "--pairs", "gru"])
-    assert "--pairs takes BASE:OTHER config names (file stems), got 'gru'" in capsys.readouterr().err
+    assert "argument --pairs: expected BASE:OTHER, two config names (file stems), got 'gru'" in capsys.readouterr().err
