@@ -3,8 +3,10 @@
 For each input group of the test data — the target history, all neighbours and each neighbour
 type, the map and each map attribute, the BEV — the mean displacement (m) of the predicted
 trajectories when that group is removed or replaced by its counterfactual
-(:mod:`causaltraj.data.batch_interventions`), for the most likely mode and over all modes.
-Several models are shown side by side (for example a plain host and the same host wrapped)::
+(:mod:`causaltraj.data.batch_interventions`), for the most likely mode and over all modes, and how
+the error of the most likely mode responds (``ade_change``, m: its ADE under the intervention minus
+its ADE on the factual input; positive where the model needs the group). Several models are shown
+side by side (for example a plain host and the same host wrapped)::
 
     causaltraj eval sensitivity --config configs/synthetic/gru.yaml --ckpt A.ckpt \\
         --config configs/synthetic/gru_causal.yaml --ckpt B.ckpt --out runs/sensitivity
@@ -17,31 +19,34 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-COLUMNS = ("best_mode", "all_modes")
+COLUMNS = ("best_mode", "all_modes", "ade_change")
 
 
 def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, dict[str, float]]:
     """Sample-weighted mean of :func:`~causaltraj.plugins.sensitivity.input_sensitivity` over the
-    first ``num_batches`` test batches."""
+    first ``num_batches`` test batches (its ADE entries weighted by the samples they score)."""
     from causaltraj.data.batch_interventions import default_interventions
     from causaltraj.plugins.sensitivity import input_sensitivity
 
     datamodule.setup("test")
     totals: dict[str, dict[str, float]] = {}
-    count = 0
+    weights: dict[str, float] = {}  # per entry: the samples it averages (the ADE entries: the scored ones)
     for i, batch in enumerate(datamodule.test_dataloader()):
         if i >= num_batches:
             break
         groups = default_interventions(batch, getattr(datamodule, "map_features", None))
         result = input_sensitivity(task.model, batch, groups, seed=seed + i)
+        scored = 0 if batch.future_mask is None else int(batch.future_mask.any(-1).sum())
         for name, values in result.items():
-            acc = totals.setdefault(name, dict.fromkeys(values, 0.0))
+            acc = totals.setdefault(name, {})
             for k, v in values.items():
-                acc[k] += v * batch.batch_size
-        count += batch.batch_size
-    if count == 0:
+                w = scored if k.startswith("ade_") else batch.batch_size
+                acc[k] = acc.get(k, 0.0) + v * w
+        for k in next(iter(result.values()), {}):
+            weights[k] = weights.get(k, 0.0) + (scored if k.startswith("ade_") else batch.batch_size)
+    if not weights:
         raise ValueError("the test split gave no batches: nothing to measure")
-    return {name: {k: v / count for k, v in values.items()} for name, values in totals.items()}
+    return {name: {k: v / weights[k] for k, v in values.items()} for name, values in totals.items()}
 
 
 def main(argv: Sequence[str]) -> int:
@@ -67,21 +72,31 @@ def main(argv: Sequence[str]) -> int:
         results[name] = sensitivity_of(exp.task, exp.datamodule, args.num_batches, args.seed)
     groups = list(dict.fromkeys(g for r in results.values() for g in r))
     head = ["input group", *[f"{n}: {c}" for n in names for c in COLUMNS]]
-    rows = [
-        [g, *[("–" if g not in results[n] else f"{results[n][g][c]:.3f}") for n in names for c in COLUMNS]]
-        for g in groups
+
+    def cell(n: str, g: str, c: str) -> str:
+        value = results[n].get(g, {}).get(c)
+        return "–" if value is None else f"{value:+.3f}" if c == "ade_change" else f"{value:.3f}"
+
+    rows = [[g, *[cell(n, g, c) for n in names for c in COLUMNS]] for g in groups]
+    factual = [
+        f"{n} {next(iter(results[n].values()))['ade_factual']:.3f}"
+        for n in names
+        if "ade_factual" in next(iter(results[n].values()), {})
     ]
     args.out.mkdir(parents=True, exist_ok=True)
     text = (
-        "Mean displacement of the predictions (m) when each input group is removed or replaced:\n\n"
+        "Mean displacement of the predictions (m) when each input group is removed or replaced, and the "
+        "change of the most likely mode's ADE (m; `ade_change`, positive: the model needs the group):\n\n"
         + markdown_table(head, rows)
         + "\n"
+        + (f"\nADE of the most likely mode on the factual input (m): {', '.join(factual)}.\n" if factual else "")
     )
     atomic_write_text(args.out / "sensitivity.md", text)
+    fields = ("best_mode", "all_modes", "expected", "ade_factual", "ade_change")
     write_csv(
         args.out / "sensitivity.csv",
-        ["model", "group", *COLUMNS, "expected"],
-        [[n, g, *[results[n][g][c] for c in (*COLUMNS, "expected")]] for n in names for g in results[n]],
+        ["model", "group", *fields],
+        [[n, g, *[results[n][g].get(c, "") for c in fields]] for n in names for g in results[n]],
     )
     print(text)
     return 0

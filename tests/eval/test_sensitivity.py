@@ -2,6 +2,7 @@
 
 import csv
 
+import numpy as np
 import pytest
 import torch
 
@@ -118,6 +119,28 @@ def test_eval_sensitivity_command_writes_tables(tmp_path, use_map):
     rows = list(csv.DictReader(open(out / "sensitivity.csv")))
     by = {r["group"]: r for r in rows}
     assert float(by["map"]["best_mode"]) == 0.0 and float(by["history"]["all_modes"]) > 0
+    assert float(by["map"]["ade_change"]) == 0.0 and float(by["history"]["ade_factual"]) > 0
     assert "| input group |" in (out / "sensitivity.md").read_text()
     with pytest.raises(SystemExit):
         main(["--config", config, "--ckpt", str(tmp_path / "missing.ckpt")])
+
+
+def test_error_response_matches_an_independent_computation(synthetic_batch):
+    """Constant velocity: removing the history makes it stand still at the origin (the target's
+    frame), so its intervened ADE is the mean distance of the true future from the origin."""
+    b = synthetic_batch
+    model = ConstantVelocity(future_steps=b.future.shape[1])
+    s = _sens(model, b)
+    pred = model(b).trajectories[:, 0].detach().numpy()  # B × T × 2
+    future, mask = b.future.numpy(), b.future_mask.numpy()
+    scored = mask.any(-1)
+    factual = (np.linalg.norm(pred - future, axis=-1) * mask).sum(-1)[scored] / mask.sum(-1)[scored]
+    still = (np.linalg.norm(future, axis=-1) * mask).sum(-1)[scored] / mask.sum(-1)[scored]
+    assert s["history"]["ade_factual"] == pytest.approx(factual.mean(), rel=1e-5)
+    assert s["history"]["ade_change"] == pytest.approx((still - factual).mean(), rel=1e-4, abs=1e-5)
+    assert s["map"]["ade_change"] == 0.0 and s["neighbours"]["ade_change"] == 0.0
+
+
+def test_no_future_means_no_error_response(synthetic_batch):
+    s = _sens(ConstantVelocity(future_steps=12), synthetic_batch.replace(future=None, future_mask=None))
+    assert "ade_change" not in s["history"] and s["history"]["best_mode"] > 0.5
