@@ -11,6 +11,7 @@ generalises worse; one whose gap is small and both scores high underfits.
     OMP_NUM_THREADS=1 python scripts/apollo_generalisation.py runs/zoo/apolloscape data/apolloscape/prediction_train \
         --configs gru cslstm causaltraj_host causaltraj
 
+A probe trained with overrides takes them after ``--`` (e.g. ``-- --model.init_args.model.init_args.dim 32``).
 Each evaluation's output is kept in ``--out`` (default ``runs/eval/apollo_generalisation``), one file
 per run, written atomically; a run whose file exists is not evaluated again.
 """
@@ -24,6 +25,7 @@ import re
 import statistics
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import yaml
@@ -41,8 +43,9 @@ def train_files(config: Path, root: Path) -> list[str]:
     return files
 
 
-def train_wsade(config: Path, ckpt: Path, root: Path, stride: int, log: Path) -> float:
-    """WSADE of ``ckpt`` on ``config``'s training files (``causaltraj validate`` with them as val)."""
+def train_wsade(config: Path, ckpt: Path, root: Path, stride: int, log: Path, overrides: Sequence[str] = ()) -> float:
+    """WSADE of ``ckpt`` on ``config``'s training files (``causaltraj validate`` with them as val;
+    ``overrides``: further CLI overrides, those the run was trained with)."""
     if not log.is_file():
         files = train_files(config, root)
         data = yaml.safe_load(config.read_text())["data"]["init_args"]
@@ -53,6 +56,7 @@ def train_wsade(config: Path, ckpt: Path, root: Path, stride: int, log: Path) ->
             "--data.root", str(root), "--data.window_stride", str(stride),
             "--data.val_files", f"[{','.join(files)}]", "--data.train_files", f"[{','.join(stand_in)}]",
             "--trainer.logger", "false", "--trainer.default_root_dir", str(log.parent / (log.stem + ".root")),
+            *overrides,
         ]  # fmt: skip
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
@@ -78,7 +82,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--config-dir", type=Path, default=Path("configs/apolloscape"))
     parser.add_argument("--stride", type=int, default=2, help="every n-th window (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=Path("runs/eval/apollo_generalisation"))
-    args = parser.parse_args(argv)
+    # after --: CLI overrides the runs were trained with (e.g. a width), passed to every evaluation
+    overrides = argv[argv.index("--") + 1 :] if "--" in argv else []
+    args = parser.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for name in args.configs:
@@ -89,7 +95,8 @@ def main(argv: list[str]) -> int:
             if record.get("weights_from") or record.get("val_score") is None or not ckpt.is_file():
                 continue
             log = args.out / f"{name}.{result.parent.parent.name}.{result.parent.name}.txt"
-            train.append(train_wsade(args.config_dir / f"{name}.yaml", ckpt, args.root, args.stride, log))
+            config = args.config_dir / f"{name}.yaml"
+            train.append(train_wsade(config, ckpt, args.root, args.stride, log, overrides))
             val.append(float(record["val_score"]))
         if not train:
             raise SystemExit(f"{args.runs}: no finished run of {name!r} with a best checkpoint")
