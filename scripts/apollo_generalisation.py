@@ -88,20 +88,25 @@ def main(argv: list[str]) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for name in args.configs:
-        train, val = [], []
+        # one row per axis value (a sweep's axis folder; "all" where there is none)
+        by_axis: dict[str, tuple[list[float], list[float]]] = {}
         for result in sorted(args.runs.glob(f"{name}/*/seed*/result.json")):
             record = json.loads(result.read_text())
             ckpt = result.parent / "checkpoints" / "best.ckpt"
             if record.get("weights_from") or record.get("val_score") is None or not ckpt.is_file():
                 continue
-            log = args.out / f"{name}.{result.parent.parent.name}.{result.parent.name}.txt"
+            axis = result.parent.parent.name
+            log = args.out / f"{name}.{axis}.{result.parent.name}.txt"
             config = args.config_dir / f"{name}.yaml"
+            train, val = by_axis.setdefault(axis, ([], []))
             train.append(train_wsade(config, ckpt, args.root, args.stride, log, overrides))
             val.append(float(record["val_score"]))
-        if not train:
+        if not by_axis:
             raise SystemExit(f"{args.runs}: no finished run of {name!r} with a best checkpoint")
-        gaps = [v - t for t, v in zip(train, val)]
-        rows.append(f"| {name} | {len(train)} | {_mean_std(train)} | {_mean_std(val)} | {_mean_std(gaps)} |")
+        for axis, (train, val) in by_axis.items():
+            gaps = [v - t for t, v in zip(train, val)]
+            label = name if axis == "all" else f"{name} ({axis})"
+            rows.append(f"| {label} | {len(train)} | {_mean_std(train)} | {_mean_std(val)} | {_mean_std(gaps)} |")
     print("| model | seeds | train-file WSADE | val WSADE | gap (val − train) |\n|---|---|---|---|---|")
     print("\n".join(rows))
     return 0
