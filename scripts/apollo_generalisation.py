@@ -3,71 +3,76 @@
 For every finished run ``RUNS/<config>/<axis>/seed<k>`` with a best checkpoint, this evaluates the
 checkpoint on the training files of its config (every sequence file of the data root that is neither
 a validation nor a test file; no augmentation, every ``--stride``-th window, as the table's validation)
-with ``causaltraj validate``, and prints, per config, the mean ± std over seeds of the training-file
-WSADE, the recorded validation WSADE (the run's early-stopping score) and their difference, the
-generalisation gap. A model that fits the training files better but validates worse than another
-generalises worse; one whose gap is small and both scores high underfits.
+in this process (the config's task and datamodule with those files as validation, the checkpoint's
+weights loaded weights-only, ``Trainer.validate``), and prints, per config, the mean ± std over
+seeds of the training-file WSADE, the recorded validation WSADE (the run's early-stopping score)
+and their difference, the generalisation gap. A model that fits the training files better but
+validates worse than another generalises worse; one whose gap is small and both scores high
+underfits.
 
     OMP_NUM_THREADS=1 python scripts/apollo_generalisation.py runs/zoo/apolloscape data/apolloscape/prediction_train \
         --configs gru cslstm causaltraj_host causaltraj
 
 A probe trained with overrides takes them after ``--`` (e.g. ``-- --model.init_args.model.init_args.dim 32``).
-Each evaluation's output is kept in ``--out`` (default ``runs/eval/apollo_generalisation``), one file
-per run, written atomically; a run whose file exists is not evaluated again.
+Each evaluation's result is kept in ``--out`` (default ``runs/eval/apollo_generalisation``), one JSON
+file per run, written atomically; a run whose file exists is not evaluated again.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import re
 import statistics
-import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
+from causaltraj.eval.tables import atomic_write_text
+from causaltraj.experiment.record import RunRecord
 
-_WSADE = re.compile(r"val/WSADE\s*│\s*([0-9.]+)")
 
-
-def train_files(config: Path, root: Path) -> list[str]:
-    """The sequence files of ``root`` that ``config`` lists neither for validation nor for test."""
-    data = yaml.safe_load(config.read_text())["data"]["init_args"]
-    held = set(data.get("val_files") or []) | set(data.get("test_files") or [])
+def train_files(root: Path, held: set[str], config: Path) -> list[str]:
+    """The sequence files (``*.txt``) of ``root`` outside ``held`` (a config's val and test files)."""
     files = sorted(p.name for p in root.glob("*.txt") if p.name not in held)
     if not files:
         raise SystemExit(f"{root}: no training sequence file (*.txt) outside {config}'s val and test files")
     return files
 
 
-def train_wsade(config: Path, ckpt: Path, root: Path, stride: int, log: Path, overrides: Sequence[str] = ()) -> float:
-    """WSADE of ``ckpt`` on ``config``'s training files (``causaltraj validate`` with them as val;
-    ``overrides``: further CLI overrides, those the run was trained with)."""
-    if not log.is_file():
-        files = train_files(config, root)
-        data = yaml.safe_load(config.read_text())["data"]["init_args"]
-        # the datamodule refuses a file in two splits: one validation file stands in as "train"
-        stand_in = (data.get("val_files") or [])[:1]
-        cmd = [
-            "causaltraj", "validate", "--config", str(config), "--ckpt_path", str(ckpt),
-            "--data.root", str(root), "--data.window_stride", str(stride),
+def train_wsade(
+    config: Path, ckpt: Path, root: Path, stride: int, result: Path, overrides: Sequence[str] = ()
+) -> float:
+    """WSADE (m) of ``ckpt`` on ``config``'s training files, evaluated as validation (``overrides``:
+    further CLI overrides, those the run was trained with). Kept in ``result`` (JSON); an existing
+    ``result`` is read instead of evaluating again."""
+    if result.is_file():
+        return float(json.loads(result.read_text())["train_WSADE"])
+    from causaltraj.experiment.factory import build
+    from causaltraj.io import load_task_weights
+
+    data_args = ["--data.root", str(root), "--data.window_stride", str(stride), *overrides]
+    split = build(config, data_args, seed=0).datamodule  # only its file lists: nothing is read yet
+    files = train_files(root, set(split.val_files or []) | set(split.test_files or []), config)
+    # the datamodule refuses a file in two splits: one validation file stands in as "train"
+    stand_in = list(split.val_files or [])[:1]
+    exp = build(
+        config,
+        [
+            *data_args,
             "--data.val_files", f"[{','.join(files)}]", "--data.train_files", f"[{','.join(stand_in)}]",
-            "--trainer.logger", "false", "--trainer.default_root_dir", str(log.parent / (log.stem + ".root")),
-            *overrides,
-        ]  # fmt: skip
-        done = subprocess.run(cmd, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise SystemExit(f"{ckpt}: causaltraj validate failed:\n{done.stderr[-2000:]}")
-        tmp = log.with_suffix(".tmp")
-        tmp.write_text(done.stdout)
-        os.replace(tmp, log)
-    match = _WSADE.search(log.read_text())
-    if match is None:
-        raise SystemExit(f"{log}: no val/WSADE in the output of causaltraj validate")
-    return float(match.group(1))
+            "--trainer.logger", "false",
+            "--trainer.enable_progress_bar", "false", "--trainer.enable_model_summary", "false",
+        ],
+        seed=0,
+    )  # fmt: skip
+    load_task_weights(exp.task, ckpt)
+    (metrics,) = exp.trainer.validate(exp.task, datamodule=exp.datamodule, verbose=False)
+    if "val/WSADE" not in metrics:
+        raise SystemExit(f"{config}: its validation logs no val/WSADE (got {sorted(metrics)}): not an ApolloScape task")
+    value = float(metrics["val/WSADE"])
+    result.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(result, json.dumps({"checkpoint": str(ckpt), "files": files, "train_WSADE": value}) + "\n")
+    return value
 
 
 def _mean_std(values: list[float]) -> str:
@@ -91,16 +96,16 @@ def main(argv: list[str]) -> int:
         # one row per axis value (a sweep's axis folder; "all" where there is none)
         by_axis: dict[str, tuple[list[float], list[float]]] = {}
         for result in sorted(args.runs.glob(f"{name}/*/seed*/result.json")):
-            record = json.loads(result.read_text())
+            record = RunRecord.load(result)
             ckpt = result.parent / "checkpoints" / "best.ckpt"
-            if record.get("weights_from") or record.get("val_score") is None or not ckpt.is_file():
+            if record.weights_from or record.val_score is None or not ckpt.is_file():
                 continue
             axis = result.parent.parent.name
-            log = args.out / f"{name}.{axis}.{result.parent.name}.txt"
+            kept = args.out / f"{name}.{axis}.{result.parent.name}.json"
             config = args.config_dir / f"{name}.yaml"
             train, val = by_axis.setdefault(axis, ([], []))
-            train.append(train_wsade(config, ckpt, args.root, args.stride, log, overrides))
-            val.append(float(record["val_score"]))
+            train.append(train_wsade(config, ckpt, args.root, args.stride, kept, overrides))
+            val.append(record.val_score)
         if not by_axis:
             raise SystemExit(f"{args.runs}: no finished run of {name!r} with a best checkpoint")
         for axis, (train, val) in by_axis.items():

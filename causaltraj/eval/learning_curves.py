@@ -30,7 +30,6 @@ Example::
 from __future__ import annotations
 
 import csv
-import json
 import math
 import re
 import statistics
@@ -39,6 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from causaltraj.eval.tables import atomic_write_text, markdown_table
+from causaltraj.experiment.record import RunRecord
 from causaltraj.runs import WEIGHTS_FROM_FILE
 from causaltraj.tool_args import ToolParser
 
@@ -98,18 +98,6 @@ def best_within(values: dict[int, float], epochs: int, finished: bool) -> float 
     return min(seen) if seen else None
 
 
-def read_record(result: Path) -> dict[str, object]:
-    """The fields of the run record ``result`` (a ``result.json``); a damaged record is an error
-    naming the file."""
-    try:
-        fields = json.loads(result.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{result}: not a run record (a JSON object): {err}") from err
-    if not isinstance(fields, dict):
-        raise ValueError(f"{result}: not a run record (a JSON object): holds a {type(fields).__name__}")
-    return fields
-
-
 def reuses_weights(run: Path) -> bool:
     """Whether the run at ``run`` is evaluated on another run's weights instead of training: its
     folder has the sweep's marker (:data:`~causaltraj.runs.WEIGHTS_FROM_FILE`, while it runs) or its
@@ -117,7 +105,7 @@ def reuses_weights(run: Path) -> bool:
     if (run / WEIGHTS_FROM_FILE).is_file():
         return True
     result = run / "result.json"
-    return result.is_file() and bool(read_record(result).get("weights_from"))
+    return result.is_file() and bool(RunRecord.load(result).weights_from)
 
 
 DEFAULT_METRIC = "val/minADE_20"
@@ -128,7 +116,7 @@ def recorded_monitor(folder: Path) -> str | None:
     ``val_monitor``); ``None`` when no record names one, an error when they name different ones."""
     monitors: dict[str, Path] = {}
     for result in sorted(folder.glob("*/*/seed*/result.json")):
-        monitor = read_record(result).get("val_monitor")
+        monitor = RunRecord.load(result).val_monitor
         if monitor:
             monitors.setdefault(str(monitor), result)
     if len(monitors) > 1:

@@ -37,13 +37,17 @@ def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, d
         groups = default_interventions(batch, getattr(datamodule, "map_features", None))
         result = input_sensitivity(task.model, batch, groups, seed=seed + i)
         scored = 0 if batch.future_mask is None else int(batch.future_mask.any(-1).sum())
+
+        def weight(key: str, scored: int = scored, size: int = batch.batch_size) -> int:
+            # an error entry averages over the samples with a future, a displacement over all
+            return scored if key.startswith("ade_") else size
+
         for name, values in result.items():
             acc = totals.setdefault(name, {})
             for k, v in values.items():
-                w = scored if k.startswith("ade_") else batch.batch_size
-                acc[k] = acc.get(k, 0.0) + v * w
+                acc[k] = acc.get(k, 0.0) + v * weight(k)
         for k in next(iter(result.values()), {}):
-            weights[k] = weights.get(k, 0.0) + (scored if k.startswith("ade_") else batch.batch_size)
+            weights[k] = weights.get(k, 0.0) + weight(k)
     if not weights:
         raise ValueError("the test split gave no batches: nothing to measure")
     return {name: {k: v / weights[k] for k, v in values.items()} for name, values in totals.items()}

@@ -120,7 +120,18 @@ class RunRecord:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RunRecord:
-        return cls.from_json(Path(path).read_text())
+        """The record stored at ``path``; a damaged file (truncated, or JSON that is not an object
+        of record fields) is a ``ValueError`` naming it."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: not a run record (a JSON object): {err}") from err
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: not a run record (a JSON object): holds a {type(data).__name__}")
+        try:
+            return cls.from_dict(data)
+        except (TypeError, ValueError, AttributeError) as err:
+            raise ValueError(f"{path}: not a run record: {err}") from err
 
 
 def load_records(paths: Any) -> list[RunRecord]:
