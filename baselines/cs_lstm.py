@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from einops import rearrange, repeat
+from einops import rearrange
 from torch import Tensor, nn
 
 from causaltraj.data.batch import Prediction, SceneBatch
@@ -127,11 +127,27 @@ class CSLSTM(nn.Module):
 
     def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
         """Per-step states of the decoder LSTM for every maneuver pair, ``B × K × T_f × decoder_size``
-        (``copies``·B rows in and out; no noise is drawn)."""
-        b, k, t = context.shape[0], self.num_modes, self.future_steps
-        cond = torch.cat([context.unsqueeze(1).expand(-1, k, -1), self.mode_code.expand(b, -1, -1)], -1)
-        out, _ = self.dec_lstm(repeat(cond, "b k c -> (b k) t c", t=t))
-        return rearrange(out, "(b k) t c -> b k t c", b=b)
+        (``copies``·B rows in and out; no noise is drawn).
+
+        The decoder's input is the same at every step — the context and the maneuver pair's one-hot
+        code — so its input projection is computed once, not per step as ``nn.LSTM`` would: the
+        context's part once per sample, the code's once per maneuver pair. The recurrence then runs
+        on ``dec_lstm``'s own weights (gate order i, f, g, o), so checkpoints and outputs are those of
+        ``dec_lstm`` on the repeated input (to float rounding), at about half the cost.
+        """
+        lstm, c_dim = self.dec_lstm, context.shape[-1]
+        w_ih, w_hh = lstm.weight_ih_l0, lstm.weight_hh_l0
+        from_context = F.linear(context, w_ih[:, :c_dim])  # B × 4H
+        from_code = F.linear(self.mode_code, w_ih[:, c_dim:], lstm.bias_ih_l0 + lstm.bias_hh_l0)  # K × 4H
+        drive = from_context.unsqueeze(1) + from_code  # B × K × 4H, the same at every step
+        h = c = drive.new_zeros(*drive.shape[:-1], lstm.hidden_size)
+        states = []
+        for _ in range(self.future_steps):  # the recurrence itself is sequential in time
+            i, f, g, o = (drive + F.linear(h, w_hh)).chunk(4, -1)
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            h = torch.sigmoid(o) * torch.tanh(c)
+            states.append(h)
+        return torch.stack(states, 2)
 
     def decode_readout(self, hidden: Tensor, context: Tensor, batch: SceneBatch) -> Prediction:
         """The output layer (CS-LSTM's ``op``) on decoder states; maneuver heads read ``context``."""

@@ -1,14 +1,17 @@
 """Same-process A/B of a training step: the previous forwards against the current ones (docs/training_speed.md).
 
-``tests/models/test_speed_equivalence.py`` keeps the previous computation of each optimised forward
-in ``BEFORE`` (class → function). This script builds a config's model and the GRU baseline once,
-then times interleaved training steps (forward, the config's loss, backward, the config's optimizer
-step; batch 64 of the validation split) with the previous forwards patched in, with the current
-ones, and of the GRU, in CPU time of this process (one torch thread), and prints the medians, the
-speed-up and both ratios to the GRU. Needs a checkout whose test file has ``BEFORE`` (commit
-2d210d1 for the padding skip of issue #19). Example::
+A test file keeps the previous computation of each optimised method in ``BEFORE`` (class → the
+previous ``forward``, or class → {method name: previous method}); ``--before FILE`` names it
+(default ``tests/models/test_speed_equivalence.py``, which commit 2d210d1 has for the padding skip
+of issue #19; ``tests/baselines/test_cs_lstm.py`` has CS-LSTM's decoder). This script builds a
+config's model and the GRU baseline once, then times interleaved training steps (forward, the
+config's loss, backward, the config's optimizer step; batch 64 of the validation split) with the
+previous methods patched in, with the current ones, and of the GRU, in CPU time of this process
+(one torch thread), and prints the medians, the speed-up and both ratios to the GRU. Examples::
 
     OMP_NUM_THREADS=1 python scripts/ab_training_step.py configs/synthetic/causaltraj.yaml 10 --data.num_val 64
+    OMP_NUM_THREADS=1 python scripts/ab_training_step.py --before tests/baselines/test_cs_lstm.py \
+        configs/ethucy/cslstm.yaml 10 --data.root data/ethucy --data.scene hotel
 """
 
 from __future__ import annotations
@@ -20,14 +23,29 @@ import time
 from pathlib import Path
 
 
+def previous_methods(path: Path) -> dict[type, dict[str, object]]:
+    """``BEFORE`` of the test file ``path``, as class → {method name: previous method}."""
+    import importlib.util
+
+    repo = Path(__file__).resolve().parents[1]
+    if not path.is_file():
+        raise SystemExit(f"{path}: no such test file (tests/models/test_speed_equivalence.py is at commit 2d210d1)")
+    sys.path.insert(0, str(repo))  # the test files import tests.* helpers
+    spec = importlib.util.spec_from_file_location(f"_before_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    before = getattr(module, "BEFORE", None)
+    if not isinstance(before, dict):
+        raise SystemExit(f"{path}: defines no BEFORE mapping (class → previous forward or {{method: function}})")
+    return {cls: fn if isinstance(fn, dict) else {"forward": fn} for cls, fn in before.items()}
+
+
 def main(argv: list[str]) -> int:
+    before_file = Path("tests/models/test_speed_equivalence.py")
+    if argv[:1] == ["--before"]:
+        before_file, argv = Path(argv[1]), argv[2:]
     config, rounds, overrides = argv[0], int(argv[1]), argv[2:]
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "models"))
-    try:
-        from test_speed_equivalence import BEFORE
-    except ImportError:
-        print("tests/models/test_speed_equivalence.py with BEFORE is not in this checkout (see commit 2d210d1)")
-        return 2
+    BEFORE = previous_methods(before_file)
     import pytest
     import torch
 
@@ -64,8 +82,9 @@ def main(argv: list[str]) -> int:
                 measured.append(cpu_s(lambda: step(gru, gru_opt, gru_loss)))
                 continue
             if variant == "before":
-                for cls, fn in BEFORE.items():
-                    patch.setattr(cls, "forward", fn)
+                for cls, methods in BEFORE.items():
+                    for name, fn in methods.items():
+                        patch.setattr(cls, name, fn)
             step(model, opt, loss_fn)  # one untimed step after switching
             measured.append(cpu_s(lambda: step(model, opt, loss_fn)))
             patch.undo()

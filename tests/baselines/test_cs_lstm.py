@@ -53,3 +53,32 @@ def test_modes_are_maneuver_pairs_with_product_probabilities(synthetic_batch):
 
 def context_size(model):
     return model.context_dim
+
+
+def decode_hidden_before(self: CSLSTM, context: torch.Tensor, batch=None, copies: int = 1) -> torch.Tensor:
+    """The decoder as CS-LSTM formulates it, and as this class computed it before: ``nn.LSTM`` on the
+    context and maneuver code repeated over the future steps (``B × K × T_f × decoder_size``)."""
+    b, k, t = context.shape[0], self.num_modes, self.future_steps
+    cond = torch.cat([context.unsqueeze(1).expand(-1, k, -1), self.mode_code.expand(b, -1, -1)], -1)
+    out, _ = self.dec_lstm(cond.reshape(b * k, 1, -1).expand(-1, t, -1))
+    return out.reshape(b, k, t, -1)
+
+
+#: the previous computation of each optimised method, for scripts/ab_training_step.py --before
+BEFORE = {CSLSTM: {"decode_hidden": decode_hidden_before}}
+
+
+def test_decoder_recurrence_equals_nn_lstm_on_the_repeated_input():
+    # the decoder computes its constant input projection once; nn.LSTM on the input repeated over
+    # the steps is the independent reference, values and gradients
+    torch.manual_seed(0)
+    model = CSLSTM(future_steps=7, num_lateral=3, num_longitudinal=2)
+    context = torch.randn(5, model.context_dim, requires_grad=True)
+    reference = decode_hidden_before(model, context)
+    got = model.decode_hidden(context, None)
+    assert got.shape == reference.shape == (5, 6, 7, 128) and torch.allclose(got, reference, atol=1e-6)
+    weights = [context, *model.dec_lstm.parameters()]
+    want = torch.autograd.grad((reference * reference.detach().cos()).sum(), weights)
+    have = torch.autograd.grad((got * got.detach().cos()).sum(), weights)
+    for w, h in zip(want, have):
+        assert torch.allclose(h, w, atol=1e-5, rtol=1e-4)
