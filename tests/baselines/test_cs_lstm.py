@@ -80,5 +80,5 @@ def test_decoder_recurrence_equals_nn_lstm_on_the_repeated_input():
     weights = [context, *model.dec_lstm.parameters()]
     want = torch.autograd.grad((reference * reference.detach().cos()).sum(), weights)
     have = torch.autograd.grad((got * got.detach().cos()).sum(), weights)
-    for w, h in zip(want, have):
-        assert torch.allclose(h, w, atol=1e-5, rtol=1e-4)
+    for w, h in zip(want, have):  # float32 rounding of two summation orders, relative to the gradient's scale
+        assert float((h - w).abs().max()) <= 1e-5 * float(w.abs().max())

@@ -4,6 +4,12 @@ Running experiment sweeps (and every published synthetic figure) depend on the e
 any change to the simulator's arithmetic or to the order of its random draws must fail here. The
 digests were recorded from the single-function simulator (commit 5e549d3) and cover every array
 of :class:`~causaltraj.data.synthetic.SyntheticScenes` (the BEV raster and ``truth`` included).
+
+NumPy picks its float32 kernels (sin, cos, exp, …) by the CPU's SIMD extensions at run time, and the
+AVX-512 and AVX2 kernels round some results differently by an ulp: the same code gives other bits on
+a CPU without AVX-512 (measured: with ``NPY_DISABLE_CPU_FEATURES="AVX2 FMA3"`` the digests change
+again). So the digests are recorded per SIMD target: on an AVX-512 machine (Intel Xeon, commit
+5e549d3) and on an AVX2-only one (AMD EPYC without AVX-512, 2026-12-23, at unchanged simulator code).
 """
 
 from __future__ import annotations
@@ -78,7 +84,8 @@ CASES = {
     ),
 }
 
-DIGESTS = {
+#: digests on a CPU whose NumPy dispatches to AVX-512 (``AVX512_SKX``)
+DIGESTS_AVX512 = {
     "brake_test_resample": "f86f3db1e9519fd89ef74d28f80d49a64114e2de0725b63ecc53a4e0cda1b683",
     "brake_train_bev": "be8d8ac7a5a276c7a1c3a771adc74bdb97d341c1454d9cb24fbf044fbe968703",
     "shifted_seed3_chunks": "d04dec22eb7697364028b98f28a8ed6595d56233158e67b2876702ddfff074fe",
@@ -89,9 +96,33 @@ DIGESTS = {
 }
 
 
+#: digests on an AVX2 + FMA3 CPU without AVX-512: the cases whose float32 kernels round differently
+DIGESTS_AVX2 = {
+    **DIGESTS_AVX512,
+    "brake_test_resample": "b058d374330d93fc4fd09a4e4c9d4b7f4550172d7dcd486523ed56071084463b",
+    "source_do_pedestrian": "0640a0ea8511ec3881a44a83d45badf7e604bffee861957ae543fd259383a1b6",
+    "source_seed0": "e7d2c10790adc1dcd9b5d92cecace06fe65a0b60cf72b66e319535ca439b937b",
+}
+
+
+def recorded_digests() -> dict[str, str]:
+    """The digests of this CPU's SIMD target (NumPy's run-time dispatch); skips where none is recorded."""
+    try:  # NumPy 2 moved it
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:
+        from numpy.core._multiarray_umath import __cpu_features__ as features
+
+    if features.get("AVX512_SKX"):
+        return DIGESTS_AVX512
+    if features.get("AVX2") and features.get("FMA3"):
+        return DIGESTS_AVX2
+    found = sorted(k for k, v in features.items() if v)
+    pytest.skip(f"no simulator digests recorded for a CPU with NumPy SIMD features {found} (recorded: AVX-512, AVX2)")
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_generate_scenes_is_bit_identical(case):
-    assert scenes_digest(generate_scenes(**CASES[case])) == DIGESTS[case]
+    assert scenes_digest(generate_scenes(**CASES[case])) == recorded_digests()[case]
 
 
 def test_the_digest_sees_a_one_ulp_change():
