@@ -29,7 +29,8 @@ def previous_methods(path: Path) -> dict[type, dict[str, object]]:
 
     repo = Path(__file__).resolve().parents[1]
     if not path.is_file():
-        raise SystemExit(f"{path}: no such test file (tests/models/test_speed_equivalence.py is at commit 2d210d1)")
+        hint = " (that file is at commit 2d210d1)" if path.name == "test_speed_equivalence.py" else ""
+        raise SystemExit(f"--before {path}: no such test file{hint}")
     sys.path.insert(0, str(repo))  # the test files import tests.* helpers
     spec = importlib.util.spec_from_file_location(f"_before_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
@@ -41,11 +42,16 @@ def previous_methods(path: Path) -> dict[type, dict[str, object]]:
 
 
 def main(argv: list[str]) -> int:
-    before_file = Path("tests/models/test_speed_equivalence.py")
-    if argv[:1] == ["--before"]:
-        before_file, argv = Path(argv[1]), argv[2:]
-    config, rounds, overrides = argv[0], int(argv[1]), argv[2:]
-    BEFORE = previous_methods(before_file)
+    import argparse
+
+    repo = Path(__file__).resolve().parents[1]
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--before", type=Path, default=repo / "tests" / "models" / "test_speed_equivalence.py")
+    parser.add_argument("config")
+    parser.add_argument("rounds", type=int)
+    args, overrides = parser.parse_known_args(argv)
+    config, rounds = args.config, args.rounds
+    BEFORE = previous_methods(args.before)
     import pytest
     import torch
 

@@ -15,7 +15,8 @@ underfits.
 
 A probe trained with overrides takes them after ``--`` (e.g. ``-- --model.init_args.model.init_args.dim 32``).
 Each evaluation's result is kept in ``--out`` (default ``runs/eval/apollo_generalisation``), one JSON
-file per run, written atomically; a run whose file exists is not evaluated again.
+file per run, written atomically; a run whose file exists is not evaluated again unless its
+checkpoint, the stride or the overrides changed.
 """
 
 from __future__ import annotations
@@ -39,16 +40,50 @@ def train_files(root: Path, held: set[str], config: Path) -> list[str]:
     return files
 
 
+def setting_difference(saved: object, built: object, where: str) -> str | None:
+    """The first setting (dotted path) where the checkpoint's ``saved`` hyperparameters and those of
+    the task ``built`` here differ, as ``"path: saved vs built"``; ``None`` when they agree. A
+    setting the checkpoint does not name (an argument added to the class after it was trained) is
+    not compared."""
+    if isinstance(saved, dict) and isinstance(built, dict):
+        for key in sorted(saved):
+            found = setting_difference(saved.get(key), built.get(key), f"{where}.{key}")
+            if found:
+                return found
+        return None
+    if isinstance(saved, (list, tuple)) and isinstance(built, (list, tuple)):
+        saved, built = list(saved), list(built)
+    return None if saved == built else f"{where}: {saved!r} vs {built!r}"
+
+
+#: the task settings that change what a checkpoint predicts (the optimiser and loss only train it)
+EVALUATED_SETTINGS = ("model", "eval_modes", "miss_threshold")
+
+
 def train_wsade(
     config: Path, ckpt: Path, root: Path, stride: int, result: Path, overrides: Sequence[str] = ()
 ) -> float:
     """WSADE (m) of ``ckpt`` on ``config``'s training files, evaluated as validation (``overrides``:
-    further CLI overrides, those the run was trained with). Kept in ``result`` (JSON); an existing
-    ``result`` is read instead of evaluating again."""
+    further CLI overrides, those the run was trained with; the model they build must be the one the
+    checkpoint was trained as, else ``SystemExit`` naming the first setting that differs).
+
+    Kept in ``result`` (JSON) with what it was computed from (the checkpoint's SHA-256, the stride,
+    the overrides); an existing ``result`` is read instead of evaluating again when those agree."""
+    from causaltraj.io import file_sha256, load_checkpoint, load_task_weights
+
+    if any(a.split("=")[0] == "--data.window_stride" for a in overrides):
+        raise SystemExit("give the window stride as --stride, not as an override after --")
+    identity = {"checkpoint": str(ckpt), "checkpoint_sha256": file_sha256(ckpt), "stride": stride}
+    identity["overrides"] = list(overrides)
     if result.is_file():
-        return float(json.loads(result.read_text())["train_WSADE"])
+        try:
+            kept = json.loads(result.read_text())
+            value = float(kept["train_WSADE"])
+        except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+            raise SystemExit(f"{result}: not a kept evaluation ({type(err).__name__}: {err}); delete it") from err
+        if all(kept.get(k) == v for k, v in identity.items()):
+            return value  # else the checkpoint, stride or overrides changed: evaluate again
     from causaltraj.experiment.factory import build
-    from causaltraj.io import load_task_weights
 
     data_args = ["--data.root", str(root), "--data.window_stride", str(stride), *overrides]
     split = build(config, data_args, seed=0).datamodule  # only its file lists: nothing is read yet
@@ -65,13 +100,22 @@ def train_wsade(
         ],
         seed=0,
     )  # fmt: skip
+    saved = load_checkpoint(ckpt, what="a run's best checkpoint").get("hyper_parameters") or {}
+    for key in EVALUATED_SETTINGS:
+        if key in saved:
+            differs = setting_difference(saved[key], exp.task.hparams.get(key), key)
+            if differs:
+                raise SystemExit(
+                    f"{ckpt}: trained with other settings than {config} with the given overrides builds "
+                    f"({differs}); give the run's overrides after --"
+                )
     load_task_weights(exp.task, ckpt)
     (metrics,) = exp.trainer.validate(exp.task, datamodule=exp.datamodule, verbose=False)
     if "val/WSADE" not in metrics:
         raise SystemExit(f"{config}: its validation logs no val/WSADE (got {sorted(metrics)}): not an ApolloScape task")
     value = float(metrics["val/WSADE"])
     result.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(result, json.dumps({"checkpoint": str(ckpt), "files": files, "train_WSADE": value}) + "\n")
+    atomic_write_text(result, json.dumps({**identity, "files": files, "train_WSADE": value}) + "\n")
     return value
 
 

@@ -22,6 +22,12 @@ from pathlib import Path
 COLUMNS = ("best_mode", "all_modes", "ade_change")
 
 
+def _weight(key: str, scored: int, size: int) -> int:
+    """The samples an entry of :func:`input_sensitivity` averages over: an error entry (``ade_*``)
+    the ``scored`` ones (with a future), a displacement all ``size`` of the batch."""
+    return scored if key.startswith("ade_") else size
+
+
 def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, dict[str, float]]:
     """Sample-weighted mean of :func:`~causaltraj.plugins.sensitivity.input_sensitivity` over the
     first ``num_batches`` test batches (its ADE entries weighted by the samples they score)."""
@@ -37,17 +43,12 @@ def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, d
         groups = default_interventions(batch, getattr(datamodule, "map_features", None))
         result = input_sensitivity(task.model, batch, groups, seed=seed + i)
         scored = 0 if batch.future_mask is None else int(batch.future_mask.any(-1).sum())
-
-        def weight(key: str, scored: int = scored, size: int = batch.batch_size) -> int:
-            # an error entry averages over the samples with a future, a displacement over all
-            return scored if key.startswith("ade_") else size
-
         for name, values in result.items():
             acc = totals.setdefault(name, {})
             for k, v in values.items():
-                acc[k] = acc.get(k, 0.0) + v * weight(k)
+                acc[k] = acc.get(k, 0.0) + v * _weight(k, scored, batch.batch_size)
         for k in next(iter(result.values()), {}):
-            weights[k] = weights.get(k, 0.0) + weight(k)
+            weights[k] = weights.get(k, 0.0) + _weight(k, scored, batch.batch_size)
     if not weights:
         raise ValueError("the test split gave no batches: nothing to measure")
     return {name: {k: v / weights[k] for k, v in values.items()} for name, values in totals.items()}

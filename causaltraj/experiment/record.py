@@ -99,6 +99,10 @@ class RunRecord:
         values = {k: v for k, v in data.items() if k in known}
         values.setdefault("name", Path(str(data.get("config", ""))).stem)
         values.setdefault("config", "")
+        for name in ("metrics", "tde_scores"):
+            table = values.get(name)
+            if table is not None and not isinstance(table, dict):
+                raise ValueError(f"field {name!r}: expected an object of name → number, got {type(table).__name__}")
         values["metrics"] = {k: float(v) for k, v in (values.get("metrics") or {}).items()}
         if values.get("tde_scores") is not None:
             values["tde_scores"] = {str(k): float(v) for k, v in values["tde_scores"].items()}
@@ -124,7 +128,7 @@ class RunRecord:
         of record fields) is a ``ValueError`` naming it."""
         try:
             data = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as err:
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise ValueError(f"{path}: not a run record (a JSON object): {err}") from err
         if not isinstance(data, dict):
             raise ValueError(f"{path}: not a run record (a JSON object): holds a {type(data).__name__}")

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from causaltraj.baselines import CSLSTM
@@ -55,7 +56,7 @@ def context_size(model):
     return model.context_dim
 
 
-def decode_hidden_before(self: CSLSTM, context: torch.Tensor, batch=None, copies: int = 1) -> torch.Tensor:
+def decode_hidden_before(self: CSLSTM, context: torch.Tensor, batch: object = None, copies: int = 1) -> torch.Tensor:
     """The decoder as CS-LSTM formulates it, and as this class computed it before: ``nn.LSTM`` on the
     context and maneuver code repeated over the future steps (``B × K × T_f × decoder_size``)."""
     b, k, t = context.shape[0], self.num_modes, self.future_steps
@@ -82,3 +83,7 @@ def test_decoder_recurrence_equals_nn_lstm_on_the_repeated_input():
     have = torch.autograd.grad((got * got.detach().cos()).sum(), weights)
     for w, h in zip(want, have):  # float32 rounding of two summation orders, relative to the gradient's scale
         assert float((h - w).abs().max()) <= 1e-5 * float(w.abs().max())
+    # the GPU's path (nn.LSTM, as before) is the same function, run here on CPU
+    assert torch.allclose(model._decode_hidden_repeated(context), reference, atol=1e-6)
+    with pytest.raises(ValueError, match="context has 111 features, expected 112"):
+        model.decode_hidden(context[:, :-1], None)

@@ -76,8 +76,13 @@ def test_record_round_trips_through_json_and_reads_old_sweep_results(tmp_path):
     # a damaged record names its file and what is wrong, whatever reads it
     damaged = tmp_path / "damaged" / "result.json"
     damaged.parent.mkdir()
-    for text, why in [('{"name": "gru", "seed": 1', "Expecting"), ("[1, 2]", "holds a list"), ('{"metrics": 3}', "")]:
-        damaged.write_text(text)
+    for text, why in [
+        ('{"name": "gru", "seed": 1', "Expecting"),
+        ("[1, 2]", "holds a list"),
+        ('{"metrics": 3}', "field 'metrics': expected an object"),
+        ("\xff\xfe", ""),
+    ]:
+        damaged.write_bytes(text.encode("latin-1"))
         with pytest.raises(ValueError, match=rf"damaged/result\.json: not a run record.*{why}"):
             RunRecord.load(damaged)
 
