@@ -30,6 +30,7 @@ from pathlib import Path
 
 from causaltraj.eval.tables import atomic_write_text
 from causaltraj.experiment.record import RunRecord
+from causaltraj.experiment.run_settings import settings_difference
 
 
 def train_files(root: Path, held: set[str], config: Path) -> list[str]:
@@ -38,22 +39,6 @@ def train_files(root: Path, held: set[str], config: Path) -> list[str]:
     if not files:
         raise SystemExit(f"{root}: no training sequence file (*.txt) outside {config}'s val and test files")
     return files
-
-
-def setting_difference(saved: object, built: object, where: str) -> str | None:
-    """The first setting (dotted path) where the checkpoint's ``saved`` hyperparameters and those of
-    the task ``built`` here differ, as ``"path: saved vs built"``; ``None`` when they agree. A
-    setting the checkpoint does not name (an argument added to the class after it was trained) is
-    not compared."""
-    if isinstance(saved, dict) and isinstance(built, dict):
-        for key in sorted(saved):
-            found = setting_difference(saved.get(key), built.get(key), f"{where}.{key}")
-            if found:
-                return found
-        return None
-    if isinstance(saved, (list, tuple)) and isinstance(built, (list, tuple)):
-        saved, built = list(saved), list(built)
-    return None if saved == built else f"{where}: {saved!r} vs {built!r}"
 
 
 #: the task settings that change what a checkpoint predicts (the optimiser and loss only train it)
@@ -103,7 +88,7 @@ def train_wsade(
     saved = load_checkpoint(ckpt, what="a run's best checkpoint").get("hyper_parameters") or {}
     for key in EVALUATED_SETTINGS:
         if key in saved:
-            differs = setting_difference(saved[key], exp.task.hparams.get(key), key)
+            differs = settings_difference(saved[key], exp.task.hparams.get(key), key, saved_only=True)
             if differs:
                 raise SystemExit(
                     f"{ckpt}: trained with other settings than {config} with the given overrides builds "

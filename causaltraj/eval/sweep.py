@@ -6,7 +6,10 @@ checkpoints (``checkpoints/``) and any relative output path of the config (cache
 so runs never overwrite each other and nothing lands in the config's own ``runs/`` folders. A run
 is *done* when its ``result.json`` exists; rerunning the same command skips done runs and resumes
 an interrupted one from its ``last.ckpt`` (Lightning's ``ckpt_path="last"``), so a killed sweep
-continues where it stopped.
+continues where it stopped. Each run keeps the settings it was made with (``settings.json``, and
+in its record), and a call that would reuse a run made with other settings — another learning
+rate, a changed config — stops before any run starts and names the setting; the data's location
+and the training budget may change (:mod:`causaltraj.experiment.run_settings`).
 
 Example (the ApolloScape table of docs/real_data.md)::
 
@@ -45,11 +48,13 @@ import re
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
 from causaltraj.experiment.record import RunRecord, code_commit, load_records
+from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings
 from causaltraj.experiment.tde_from_host import tde_from_host
 from causaltraj.tool_args import ToolParser
 
@@ -64,22 +69,29 @@ def run_one(
     max_time: str | None,
     test_overrides: list[str],
     axis: str = "",
+    settings: dict[str, Any] | None = None,
 ) -> RunRecord:
     """Fit (or resume) and test one run in ``folder``; returns and stores its record
-    (``folder/result.json``; a run whose record exists is returned as it is)."""
+    (``folder/result.json``; a run whose record exists is returned as it is). ``settings``
+    (:func:`~causaltraj.experiment.run_settings.run_settings`) are kept in ``folder/settings.json``
+    before the fit starts and in the record, so a later call can tell whether it asks for this run."""
     from lightning.pytorch.callbacks import ModelCheckpoint
 
     result_file = folder / "result.json"
     if result_file.is_file():
         return RunRecord.load(result_file)
     folder.mkdir(parents=True, exist_ok=True)
+    if settings is not None:
+        keep_settings(folder, settings)
     here = Path.cwd()
     os.chdir(folder)
     try:
         extra = list(overrides) + (["--trainer.max_time", max_time] if max_time else [])
         exp = build(config, extra + _QUIET, seed, run_dir=folder)
         ckpt = next((c for c in exp.trainer.checkpoint_callbacks if isinstance(c, ModelCheckpoint)), None)
-        record = RunRecord(Path(config).stem, config, seed, axis=axis, folder=str(folder), commit=_COMMIT)
+        record = RunRecord(
+            Path(config).stem, config, seed, axis=axis, folder=str(folder), commit=_COMMIT, settings=settings
+        )
         record.params = sum(p.numel() for p in exp.task.model.parameters())
         # the test runs in a fresh CLI, so test-only overrides (e.g. another window stride) apply
         if not any(p.requires_grad for p in exp.task.model.parameters()):
@@ -305,24 +317,44 @@ def main(argv: Sequence[str]) -> int:
     out = Path(args.out).resolve()
     common = absolute_overrides(common)
     test_overrides = absolute_overrides(args.test_overrides)
+    runs = []
     for config in args.configs:
         cfg = str(Path(config).resolve())
         for value in values:
             for seed in args.seeds:
                 folder = out / Path(config).stem / (re.sub(r"[^\w.-]", "_", value) or "all") / f"seed{seed}"
                 overrides = common + ([f"--{axis_name}={value}"] if axis_name else [])
-                if args.tde_from is None:
-                    run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value)
-                    continue
-                host_file = out / args.tde_from / folder.parent.name / folder.name / "result.json"
-                if not host_file.is_file():
-                    parser.error(
-                        f"--tde-from {args.tde_from}: no finished run {host_file} (axis {value!r}, seed {seed}); "
-                        "run the host's sweep into the same --out first"
-                    )
-                tde_from_host(
-                    cfg, seed, folder, overrides, test_overrides, RunRecord.load(host_file), value, commit=_COMMIT
-                )
+                runs.append((cfg, value, seed, folder, overrides))
+    # every folder this call would reuse is checked before any run starts, so a sweep never trains
+    # for hours and then stops at a run that was made with other settings
+    wanted: dict[Path, dict[str, Any]] = {}
+    for cfg, _, _, folder, overrides in runs:
+        try:
+            wanted[folder] = run_settings([cfg], overrides, test_overrides)
+            check_reusable(folder, wanted[folder])
+        except ValueError as err:
+            parser.error(str(err))
+    for cfg, value, seed, folder, overrides in runs:
+        if args.tde_from is None:
+            run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value, settings=wanted[folder])
+            continue
+        host_file = out / args.tde_from / folder.parent.name / folder.name / "result.json"
+        if not host_file.is_file():
+            parser.error(
+                f"--tde-from {args.tde_from}: no finished run {host_file} (axis {value!r}, seed {seed}); "
+                "run the host's sweep into the same --out first"
+            )
+        tde_from_host(
+            cfg,
+            seed,
+            folder,
+            overrides,
+            test_overrides,
+            RunRecord.load(host_file),
+            value,
+            commit=_COMMIT,
+            settings=wanted[folder],
+        )
     # the tables cover every finished run under OUT, so several sweep calls can share one folder
     records = load_records(sorted(out.glob("*/*/seed*/result.json")))
     names = args.metrics

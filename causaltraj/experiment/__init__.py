@@ -8,6 +8,8 @@
 * :mod:`~causaltraj.experiment.protocol` — :func:`fit_or_resume`, :func:`test_metrics` and
   :func:`run_conditions` (build, fit or resume, test under each condition, store each record; a
   condition whose record exists is skipped, so every protocol resumes where it stopped);
+* :mod:`~causaltraj.experiment.run_settings` — :func:`run_settings` (what a sweep run was made
+  with) and :func:`check_reusable` (a run folder is reused only for the same settings);
 * :mod:`~causaltraj.experiment.timing` — latency with :class:`torch.utils.benchmark.Timer` and the
   size/latency/throughput figures of a model (:func:`measure_model`), its training step
   (:func:`measure_training_step`).

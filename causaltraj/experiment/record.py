@@ -59,7 +59,10 @@ class RunRecord:
     ``weights_from`` (the folder of the run whose trained weights this one reuses, e.g. a TDE
     wrapper evaluated on its host's checkpoint), ``tde_alpha`` (the α its calibration chose) and
     ``tde_scores`` (that calibration's score of every candidate: α written as text, e.g. ``"0.25"``
-    → validation minADE over all modes in metres, of the weights the run tested).
+    → validation minADE over all modes in metres, of the weights the run tested), ``settings``
+    (what the run was made with, :func:`causaltraj.experiment.run_settings.run_settings`: a later
+    sweep reuses the record only for the same settings; ``None`` in records from before they were
+    kept).
     """
 
     name: str
@@ -86,6 +89,7 @@ class RunRecord:
     weights_from: str | None = None
     tde_alpha: float | None = None
     tde_scores: dict[str, float] | None = None
+    settings: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (every field)."""
@@ -104,6 +108,8 @@ class RunRecord:
             if table is not None and not isinstance(table, dict):
                 raise ValueError(f"field {name!r}: expected an object of name → number, got {type(table).__name__}")
         values["metrics"] = {k: float(v) for k, v in (values.get("metrics") or {}).items()}
+        if values.get("settings") is not None and not isinstance(values["settings"], dict):
+            raise ValueError(f"field 'settings': expected an object, got {type(values['settings']).__name__}")
         if values.get("tde_scores") is not None:
             values["tde_scores"] = {str(k): float(v) for k, v in values["tde_scores"].items()}
         return cls(**values)

@@ -19,10 +19,12 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 from causaltraj.experiment.factory import build
 from causaltraj.experiment.protocol import test_metrics
 from causaltraj.experiment.record import RunRecord
+from causaltraj.experiment.run_settings import keep_settings
 from causaltraj.io_files import atomic_write_bytes
 from causaltraj.runs import WEIGHTS_FROM_FILE
 
@@ -50,13 +52,15 @@ def tde_from_host(
     host: RunRecord,
     axis: str = "",
     commit: str | None = None,
+    settings: dict[str, Any] | None = None,
 ) -> RunRecord:
     """Evaluate ``config`` (a ``CausalWrapper`` with ``combine: tde``) on the weights of the
     finished ``host`` run; returns and stores the record as ``folder/result.json`` (returned as it
     is when that exists). ``epochs`` and ``best_epoch`` are the host's, ``fit_seconds`` the
     calibration's wall time, ``weights_from`` the host run's folder, ``tde_scores`` the
     calibration's score of every candidate α; ``val_score`` is the validation metric of the
-    calibrated model.
+    calibrated model; ``settings`` (what ``causaltraj sweep`` asked for) are kept in the folder's
+    ``settings.json`` and in the record.
 
     Raises ``ValueError`` when ``config`` is not a TDE wrapper, when the host run has no tested
     checkpoint, or when its weights do not fit the wrapper's host (another architecture)."""
@@ -74,6 +78,8 @@ def tde_from_host(
     folder.mkdir(parents=True, exist_ok=True)
     # tools (causaltraj curves) tell this folder from a training run's before its record exists
     atomic_write_bytes(folder / WEIGHTS_FROM_FILE, f"{host.folder}\n".encode())
+    if settings is not None:
+        keep_settings(folder, settings)
     here = Path.cwd()
     os.chdir(folder)
     try:
@@ -123,6 +129,7 @@ def tde_from_host(
             tde_alpha=float(model.tde_alpha),
             tde_scores={f"{alpha:g}": float(score) for alpha, score in (task.tde_scores or {}).items()},
             params=sum(p.numel() for p in model.parameters()),
+            settings=settings,
         )
         record.metrics = test_metrics(tester, str(ckpt), drop_loss=False, verbose=True)
     finally:

@@ -1,0 +1,196 @@
+"""What a run was trained and tested with, so that a finished or interrupted run is reused only for
+the same settings.
+
+``causaltraj sweep`` keys its runs by folder (``OUT/<config>/<axis value>/seed<k>``). Without a
+check, the same command with another learning rate, or after a config's weight decay was changed,
+would find the old folder's ``result.json`` and report the old run as the new one. So each run
+stores its :func:`run_settings` (in ``settings.json`` when it starts, and in its record when it
+ends), and a later call that asks for other settings is refused, naming the first one that
+differs (:func:`settings_difference`).
+
+The settings are the config files' parsed content (so comments and layout do not count) and the
+command-line overrides, as ``key → value`` with ``init_args`` dropped from the keys (``--model.
+init_args.optimizer.init_args.lr`` and ``--model.optimizer.lr`` are one setting). Two kinds of
+option are not settings and may change between calls:
+
+* locations (:data:`LOCATION_KEYS`): where the data or outputs are, which differs between machines
+  holding the same data (``--data.root``, ``--data.predict_file``, cache folders);
+* the training budget and console output (:data:`BUDGET_KEYS`): a resumed run may be given more
+  epochs or time.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+#: the last part of an option's key that names a location, not a setting
+LOCATION_KEYS = frozenset({"root", "predict_file", "cache_dir", "default_root_dir", "dirpath", "save_dir"})
+#: trainer options a later call may change: the budget (a resumed fit may train longer) and output
+BUDGET_KEYS = frozenset(
+    {
+        "trainer.max_epochs",
+        "trainer.max_time",
+        "trainer.max_steps",
+        "trainer.enable_progress_bar",
+        "trainer.enable_model_summary",
+    }
+)
+#: the file beside a run's checkpoints that holds its settings from the moment it starts
+SETTINGS_FILE = "settings.json"
+
+
+def setting_key(option: str) -> str:
+    """``--model.init_args.optimizer.init_args.lr`` → ``model.optimizer.lr``."""
+    return ".".join(part for part in option.lstrip("-").split(".") if part != "init_args")
+
+
+def parse_overrides(overrides: Sequence[str]) -> dict[str, str]:
+    """LightningCLI overrides (``--key=value``, ``--key value``, or a bare ``--flag``) → ``{key:
+    value}`` (``""`` for a bare flag); the last one of a key wins, as on the command line."""
+    out: dict[str, str] = {}
+    items = list(overrides)
+    i = 0
+    while i < len(items):
+        item = items[i]
+        if not item.startswith("--"):
+            raise ValueError(f"override {item!r}: expected --KEY=VALUE or --KEY VALUE")
+        key, sep, value = item.partition("=")
+        if not sep:
+            if i + 1 < len(items) and not items[i + 1].startswith("--"):
+                value = items[i + 1]
+                i += 1
+        out[setting_key(key)] = value
+        i += 1
+    return out
+
+
+def _is_setting(key: str) -> bool:
+    return key.rsplit(".", 1)[-1] not in LOCATION_KEYS and key not in BUDGET_KEYS
+
+
+def run_settings(
+    configs: Sequence[str | os.PathLike], overrides: Sequence[str], test_overrides: Sequence[str] = ()
+) -> dict[str, Any]:
+    """The settings of a run of ``configs`` (merged in order) with ``overrides`` for training and
+    testing and ``test_overrides`` for the test only: plain JSON values.
+
+    Raises ``ValueError`` naming a config file that is not a YAML mapping."""
+    import yaml
+
+    parsed = []
+    for config in configs:
+        try:
+            content = yaml.safe_load(Path(config).read_text())
+        except yaml.YAMLError as err:
+            raise ValueError(f"{config}: not a YAML config: {err}") from err
+        if not isinstance(content, dict):
+            raise ValueError(f"{config}: not a YAML config (a mapping of options): holds a {type(content).__name__}")
+        parsed.append(_drop_locations(content))
+    return {
+        "configs": parsed,
+        "overrides": {k: v for k, v in parse_overrides(overrides).items() if _is_setting(k)},
+        "test_overrides": {k: v for k, v in parse_overrides(test_overrides).items() if _is_setting(k)},
+    }
+
+
+def _drop_locations(value: Any, where: str = "") -> Any:
+    """A parsed config without its location and budget options (as :func:`run_settings` drops them
+    from the overrides)."""
+    if isinstance(value, dict):
+        out = {}
+        for key, item in value.items():
+            path = setting_key(f"{where}.{key}" if where else str(key))
+            if str(key) == "init_args":
+                out[key] = _drop_locations(item, where)
+            elif _is_setting(path):
+                out[key] = _drop_locations(item, path)
+        return out
+    if isinstance(value, list):
+        return [_drop_locations(item, where) for item in value]
+    return value
+
+
+def settings_difference(saved: Any, wanted: Any, where: str = "", saved_only: bool = False) -> str | None:
+    """The first setting (dotted path) where ``saved`` and ``wanted`` differ, as ``"path: saved vs
+    wanted"``, or ``None`` when they agree. A key on one side only is a difference (``<unset>`` on
+    the other), unless ``saved_only``: then only the keys of ``saved`` are compared (e.g. a
+    checkpoint's hyperparameters, which do not name an argument added to a class after it was
+    trained). Lists and tuples compare alike."""
+    if isinstance(saved, dict) and isinstance(wanted, dict):
+        keys = sorted(saved, key=str) if saved_only else sorted(set(saved) | set(wanted), key=str)
+        for key in keys:
+            inner = f"{where}.{key}" if where else str(key)
+            if not saved_only and (key not in saved or key not in wanted):
+                left = repr(saved[key]) if key in saved else "<unset>"
+                right = repr(wanted[key]) if key in wanted else "<unset>"
+                return f"{inner}: {left} vs {right}"
+            found = settings_difference(saved.get(key), wanted.get(key), inner, saved_only)
+            if found:
+                return found
+        return None
+    if isinstance(saved, (list, tuple)) and isinstance(wanted, (list, tuple)):
+        if len(saved) == len(wanted) and not saved_only:
+            for i, (a, b) in enumerate(zip(saved, wanted)):
+                found = settings_difference(a, b, f"{where}[{i}]")
+                if found:
+                    return found
+            return None
+        saved, wanted = list(saved), list(wanted)
+    return None if saved == wanted else f"{where}: {saved!r} vs {wanted!r}"
+
+
+def saved_settings(folder: str | os.PathLike) -> tuple[dict[str, Any] | None, Path | None]:
+    """The settings a run folder was started (or finished) with, and the file they came from:
+    its record's ``settings``, else its ``settings.json``; ``(None, None)`` for a new folder or a
+    run from before settings were kept (it cannot be checked). A damaged file is a ``ValueError``
+    naming it."""
+    import json
+
+    from causaltraj.experiment.record import RunRecord
+
+    result = Path(folder) / "result.json"
+    if result.is_file():
+        settings = RunRecord.load(result).settings
+        if settings is not None:
+            return settings, result
+    started = Path(folder) / SETTINGS_FILE
+    if not started.is_file():
+        return None, None
+    try:
+        settings = json.loads(started.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{started}: not a run's settings (a JSON object): {err}") from err
+    if not isinstance(settings, dict):
+        raise ValueError(f"{started}: not a run's settings (a JSON object): holds a {type(settings).__name__}")
+    return settings, started
+
+
+def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
+    """Raise ``ValueError`` when the run in ``folder`` was started with other settings than
+    ``wanted`` (what this call would train and test), naming the folder and the first setting that
+    differs; a new folder, or one whose settings agree, passes."""
+    saved, source = saved_settings(folder)
+    if saved is None:
+        return
+    differs = settings_difference(saved, wanted)
+    if differs:
+        raise ValueError(
+            f"{folder}: this run was made with other settings ({source.name if source else '?'}) — "
+            f"{differs} (saved vs asked for now). Its results would be reported as this call's: give "
+            "another --out, or remove the folder to run it again"
+        )
+
+
+def keep_settings(folder: str | os.PathLike, settings: dict[str, Any]) -> None:
+    """Write ``folder/settings.json`` (atomically) unless it exists: the settings a run starts with."""
+    import json
+
+    from causaltraj.io_files import atomic_write_bytes
+
+    path = Path(folder) / SETTINGS_FILE
+    if not path.is_file():
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, json.dumps(settings, indent=1, sort_keys=True).encode())
