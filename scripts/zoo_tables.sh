@@ -21,15 +21,18 @@
 #            halves run side by side, one per core, never the same run twice. ZOO_SEEDS="0" (default
 #            "0 1 2 3 4") stops a table after those seeds, e.g. to finish seed 0 before another part.
 #   apollo   the same on ApolloScape's file splits
+#   apollo-decay  the apollo table again, each model also at its chosen AdamW weight decay
+#            (WD_<CONFIG>, e.g. WD_GRU=0.1, required for every host of the table: the choice of the
+#            weight-decay grid on the validation files, docs/real_data.md), in runs/zoo/apolloscape_decay
 #   ablation the native model's variants B and C on ETH/UCY univ, seeds 0-2 (D and E are in the tables)
 #
 # Budgets are the configs' own: at most 60 epochs, early stopping with patience 8 on the validation
 # metric, learning rate halved after 2 epochs without a better one. Resumable (a finished run is
 # skipped, an interrupted one continues from last.ckpt); one torch thread per run.
-# Usage: scripts/zoo_tables.sh [search|search-apollo|ethucy|apollo|ablation] [DATA_DIR]   (DATA_DIR holds ethucy/ and apolloscape/)
+# Usage: scripts/zoo_tables.sh [search|search-apollo|ethucy|apollo|apollo-decay|ablation] [DATA_DIR]   (DATA_DIR holds ethucy/ and apolloscape/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PART=${1:?usage: $0 search|search-apollo|ethucy|apollo|ablation [DATA_DIR]}
+PART=${1:?usage: $0 search|search-apollo|ethucy|apollo|apollo-decay|ablation [DATA_DIR]}
 DATA=${2:-data}
 export OMP_NUM_THREADS=1
 # the trained configs the search covers; ZOO_CONFIGS="causaltraj_host" restricts it (two searches of
@@ -67,6 +70,13 @@ read -r -a SEEDS <<< "${ZOO_SEEDS:-0 1 2 3 4}"
 for seed in "${SEEDS[@]}"; do
   [[ $seed =~ ^[0-4]$ ]] || { echo "ZOO_SEEDS: seeds are 0-4, got '$seed'" >&2; exit 2; }
 done
+decay_of() {  # decay_of CONFIG: the override of its chosen weight decay (WD_<CONFIG>) when the table uses one
+  [[ ${WEIGHT_DECAY:-0} == 1 ]] || return 0
+  local name=${1%_causal}
+  local var="WD_${name^^}"
+  [[ -n ${!var:-} ]] || { echo "$PART: give $var, the weight decay chosen on validation for $name" >&2; exit 2; }
+  echo "--model.init_args.optimizer.init_args.weight_decay=${!var}"
+}
 table() {  # table OUT SEARCH_DIR CONFIG_DIR SWEEP_ARGS... -- DATA_ARGS...: a converged table, seed by seed
   local out=$1 searched=$2 dir=$3; shift 3
   local sweep_args=() data_args=()
@@ -82,15 +92,16 @@ table() {  # table OUT SEARCH_DIR CONFIG_DIR SWEEP_ARGS... -- DATA_ARGS...: a co
   for seed in "${SEEDS[@]}"; do
     for host in "${HOSTS[@]}"; do
       [[ $seed -ge 3 && $host != gru && $host != cslstm ]] && continue
-      local lr
+      local lr decay
       lr=$(lr_of "$searched" "$host")
+      decay=$(decay_of "$host")
       causaltraj sweep --configs "$dir/$host.yaml" --seeds "$seed" "${sweep_args[@]}" "${common[@]}" \
-        -- "${data_args[@]}" --data.window_stride "$STRIDE" --model.init_args.optimizer.init_args.lr "$lr"
+        -- "${data_args[@]}" --data.window_stride "$STRIDE" --model.init_args.optimizer.init_args.lr "$lr" $decay
       # a TDE wrapper trains exactly as its host: evaluated on the host run's weights, α on validation
       if [[ -f $dir/${host}_causal.yaml ]]; then
         causaltraj sweep --configs "$dir/${host}_causal.yaml" --seeds "$seed" "${sweep_args[@]}" "${common[@]}" \
           --tde-from "$host" -- "${data_args[@]}" --data.window_stride "$STRIDE" \
-          --model.init_args.optimizer.init_args.lr "$lr"
+          --model.init_args.optimizer.init_args.lr "$lr" $decay
       fi
     done
   done
@@ -113,6 +124,13 @@ case $PART in
       --metrics WSADE WSFDE ADEv ADEp ADEb FDEv FDEp FDEb -- --data.root "$DATA/apolloscape/prediction_train" \
       --data.predict_file "$DATA/apolloscape/prediction_test/prediction_test.txt"
     ;;
+  apollo-decay)
+    # every host's WD_<CONFIG> is checked before the first run starts
+    for host in "${HOSTS[@]}"; do WEIGHT_DECAY=1 decay_of "$host" >/dev/null; done
+    WEIGHT_DECAY=1 STRIDE=2 table runs/zoo/apolloscape_decay runs/zoo/search_apollo configs/apolloscape \
+      --metrics WSADE WSFDE ADEv ADEp ADEb FDEv FDEp FDEb -- --data.root "$DATA/apolloscape/prediction_train" \
+      --data.predict_file "$DATA/apolloscape/prediction_test/prediction_test.txt"
+    ;;
   ablation)
     # the native model's components at convergence on one split (univ held out), seeds 0-2: B (one
     # progressive stage) and C (no dual-scale fusion); A is E here (no BEV on ETH/UCY), and D / E are the
@@ -125,7 +143,7 @@ case $PART in
       -- --data.root "$DATA/ethucy" --data.scene univ --data.window_stride 3 --model.init_args.optimizer.init_args.lr "$lr"
     ;;
   *)
-    echo "usage: $0 search|search-apollo|ethucy|apollo|ablation [DATA_DIR] (got '$PART')" >&2
+    echo "usage: $0 search|search-apollo|ethucy|apollo|apollo-decay|ablation [DATA_DIR] (got '$PART')" >&2
     exit 2
     ;;
 esac
