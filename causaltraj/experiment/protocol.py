@@ -8,7 +8,8 @@ with its logs and checkpoints in ``run_dir``, train it or resume its interrupted
 ``run_dir/results/<condition key>.json``. A condition whose record exists is not run again, and a
 run whose conditions all have records is not even built: rerunning a command after an
 interruption continues where it stopped. (To start over, delete the folder or use another
-``--out``.) A failure is a record with its ``error`` — a row of the table — and is not stored, so
+``--out``; a folder made with other settings — another config or override — is refused, naming
+the setting.) A failure is a record with its ``error`` — a row of the table — and is not stored, so
 the next run tries it again.
 """
 
@@ -24,6 +25,7 @@ from typing import Any
 
 from causaltraj.experiment.factory import Experiment, build
 from causaltraj.experiment.record import RunRecord
+from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings
 
 
 @dataclass
@@ -137,7 +139,10 @@ def run_conditions(
     ``latency_repeats``: also time the predictor on that many test scenes of the first condition
     (:func:`~causaltraj.experiment.latency_per_scene_ms`, on the CPU, where ``trainer.test`` leaves
     it), once per run. Records already stored are returned as they are (nothing is rebuilt when all
-    are); a failed build, fit or test is a record with its ``error`` (and is not stored).
+    are); a failed build, fit or test is a record with its ``error`` (and is not stored). The run's
+    settings (:func:`~causaltraj.experiment.run_settings.run_settings`, with the ``ckpt`` it tests)
+    are kept in ``run_dir/settings.json``; a ``run_dir`` made with other settings raises
+    :class:`~causaltraj.errors.SettingsMismatchError` before anything runs.
     """
     from causaltraj.experiment.timing import latency_per_scene_ms
 
@@ -145,6 +150,14 @@ def run_conditions(
     paths = [record_path(run_dir, c.key) for c in conditions]
     if len(set(paths)) != len(paths):
         raise ValueError(f"{name}: two test conditions share a record file: {[c.key for c in conditions]}")
+    # a folder made with other settings is an error, not a row: its records would pass for this run's
+    try:
+        settings: dict[str, Any] | None = run_settings([config], overrides)
+    except (OSError, ValueError):
+        settings = None  # an unreadable config: the build below makes it this run's error row
+    if settings is not None:
+        settings["weights"] = str(Path(ckpt).resolve()) if ckpt is not None else None
+        check_reusable(run_dir, settings)
     records = [
         RunRecord.load(p) if p.is_file() else RunRecord(name, config, seed, **c.fields)
         for p, c in zip(paths, conditions, strict=True)
@@ -152,6 +165,8 @@ def run_conditions(
     todo = [i for i, p in enumerate(paths) if not p.is_file()]
     if not todo:
         return records
+    if settings is not None:
+        keep_settings(run_dir, settings)
     try:
         exp = build(config, overrides, seed, run_dir=run_dir)
         if prepare is not None:
@@ -168,7 +183,7 @@ def run_conditions(
                     latency = latency_per_scene_ms(exp.task.model.cpu(), exp.datamodule, latency_repeats)
                 record.params, record.fit_seconds, record.latency_ms = params, fit.seconds, latency
                 record.epochs, record.best_checkpoint, record.resumed = fit.epochs, fit.checkpoint, fit.resumed
-                record.folder = str(run_dir)
+                record.folder, record.settings = str(run_dir), settings
                 record.save(paths[i])
             except Exception as exc:  # noqa: BLE001 - one failed condition is one error cell
                 record.error = failure_message(exc)

@@ -143,41 +143,44 @@ def settings_difference(saved: Any, wanted: Any, where: str = "", saved_only: bo
 
 
 def saved_settings(folder: str | os.PathLike) -> tuple[dict[str, Any] | None, Path | None]:
-    """The settings a run folder was started (or finished) with, and the file they came from:
-    its record's ``settings``, else its ``settings.json``; ``(None, None)`` for a new folder or a
-    run from before settings were kept (it cannot be checked). A damaged file is a ``ValueError``
-    naming it."""
+    """The settings a run folder was started (or finished) with, and the file they came from: its
+    ``settings.json``, else its record's ``settings`` (a record restored without the folder's other
+    files); ``(None, None)`` for a new folder or a run from before settings were kept (it cannot be
+    checked). A damaged file is a ``ValueError`` naming it."""
     import json
 
     from causaltraj.experiment.record import RunRecord
 
+    started = Path(folder) / SETTINGS_FILE
+    if started.is_file():
+        try:
+            settings = json.loads(started.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{started}: not a run's settings (a JSON object): {err}") from err
+        if not isinstance(settings, dict):
+            raise ValueError(f"{started}: not a run's settings (a JSON object): holds a {type(settings).__name__}")
+        return settings, started
     result = Path(folder) / "result.json"
     if result.is_file():
         settings = RunRecord.load(result).settings
         if settings is not None:
             return settings, result
-    started = Path(folder) / SETTINGS_FILE
-    if not started.is_file():
-        return None, None
-    try:
-        settings = json.loads(started.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{started}: not a run's settings (a JSON object): {err}") from err
-    if not isinstance(settings, dict):
-        raise ValueError(f"{started}: not a run's settings (a JSON object): holds a {type(settings).__name__}")
-    return settings, started
+    return None, None
 
 
 def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
-    """Raise ``ValueError`` when the run in ``folder`` was started with other settings than
-    ``wanted`` (what this call would train and test), naming the folder and the first setting that
-    differs; a new folder, or one whose settings agree, passes."""
+    """Raise :class:`~causaltraj.errors.SettingsMismatchError` (a ``ValueError``) when the run in
+    ``folder`` was started with other settings than ``wanted`` (what this call would train and
+    test), naming the folder and the first setting that differs; a new folder, or one whose
+    settings agree, passes."""
+    from causaltraj.errors import SettingsMismatchError
+
     saved, source = saved_settings(folder)
     if saved is None:
         return
     differs = settings_difference(saved, wanted)
     if differs:
-        raise ValueError(
+        raise SettingsMismatchError(
             f"{folder}: this run was made with other settings ({source.name if source else '?'}) — "
             f"{differs} (saved vs asked for now). Its results would be reported as this call's: give "
             "another --out, or remove the folder to run it again"

@@ -8,7 +8,7 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
 TINY = ["--", *quick_fit_args(64, 32, 32, train_batches=2, epochs=None)]
 
 
-def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, monkeypatch):
+def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     broken = tmp_path / "broken.yaml"
     broken.write_text((CONFIGS / "gru.yaml").read_text().replace("hidden_dim: 64", "hidden_dim: -3"))
@@ -67,3 +67,10 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
     assert not (tmp_path / "cmp" / "broken" / "results").exists()  # failures are not stored
     assert main(args) == 0
     assert record.stat().st_mtime_ns == stamp and (tmp_path / "cmp" / "compare.csv").read_text() == table
+    # the same folders asked for with another setting: refused before anything runs, naming it
+    changed = [*args, "--model.init_args.optimizer.init_args.lr=0.5"]
+    capsys.readouterr()
+    assert main(changed) == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path / "cmp" / "gru") in err and "overrides.model.optimizer.lr: <unset> vs '0.5'" in err
+    assert record.stat().st_mtime_ns == stamp
