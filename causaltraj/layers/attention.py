@@ -28,23 +28,35 @@ class MaskedMultiHeadAttention(nn.Module):
         return self.out(out.transpose(1, 2).reshape(b, nq, d))
 
 
+def residual_dropout(p: float) -> nn.Module:
+    """``nn.Dropout(p)``, or ``nn.Identity`` for ``p = 0`` (no mask drawn: the unregularised
+    model computes exactly what it did without the option). Neither holds state, so checkpoints
+    load whatever ``p`` is. Raises ``ValueError`` unless ``0 ≤ p < 1``."""
+    if not 0.0 <= p < 1.0:
+        raise ValueError(f"dropout must be in [0, 1), got {p!r}")
+    return nn.Dropout(p) if p > 0 else nn.Identity()
+
+
 class CrossAttentionBlock(nn.Module):
     """Pre-norm cross-attention + feed-forward with residuals: queries ``B × Q × D`` attend to
     ``B × N × D`` keys where ``mask`` (``B × N`` bool) is true. A query row whose keys are all masked
-    gets no attention update (instead of the NaN that softmax over nothing would give)."""
+    gets no attention update (instead of the NaN that softmax over nothing would give).
+    ``dropout``: the probability of zeroing each unit of the attention's and the feed-forward's
+    update before it is added to the residual (training only)."""
 
-    def __init__(self, dim: int, num_heads: int = 4, ff_mult: int = 2) -> None:
+    def __init__(self, dim: int, num_heads: int = 4, ff_mult: int = 2, dropout: float = 0.0) -> None:
         super().__init__()
         self.norm_q, self.norm_kv, self.norm_ff = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.attn = MaskedMultiHeadAttention(dim, num_heads)
         self.ff = nn.Sequential(nn.Linear(dim, ff_mult * dim), nn.GELU(), nn.Linear(ff_mult * dim, dim))
+        self.dropout = residual_dropout(dropout)
 
     def forward(self, query: Tensor, keys: Tensor, mask: Tensor) -> Tensor:
         any_key = mask.any(-1)  # B
         safe = mask | ~any_key.unsqueeze(-1)  # attend to padding (then discard) where nothing is valid
         out = self.attn(self.norm_q(query), self.norm_kv(keys), safe)
-        query = query + out * any_key[:, None, None]
-        return query + self.ff(self.norm_ff(query))
+        query = query + self.dropout(out) * any_key[:, None, None]
+        return query + self.dropout(self.ff(self.norm_ff(query)))
 
 
 class SelfAttentionBlock(CrossAttentionBlock):

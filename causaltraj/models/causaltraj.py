@@ -57,6 +57,7 @@ class CausalTraj(CausalWrapper):
     mode_embeddings: the decoder adds a learned embedding per mode to its context (see CausalDecoder).
     input_scale: multiplies positions and velocities before the temporal encoder (see CausalTrajHost).
     output_scale: metres per unit of the decoder's outputs (see CausalTrajHost).
+    dropout: of the attention blocks' residual updates and the composite tokens, in training (see CausalTrajHost).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -91,6 +92,7 @@ class CausalTraj(CausalWrapper):
         mode_embeddings: bool = False,
         input_scale: float = 0.1,
         output_scale: float = 10.0,
+        dropout: float = 0.0,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -112,6 +114,7 @@ class CausalTraj(CausalWrapper):
             mode_embeddings=mode_embeddings,
             input_scale=input_scale,
             output_scale=output_scale,
+            dropout=dropout,
         )
         causal = variant != "D"
         backdoor = (

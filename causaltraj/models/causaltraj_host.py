@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from causaltraj.data.batch import AGENT_FEATURES, Prediction, SceneBatch
 from causaltraj.data.bev import agent_layer
+from causaltraj.layers.attention import residual_dropout
 from causaltraj.models.bev_encoder import BEVEncoder
 from causaltraj.models.causal_decoder import CausalDecoder
 from causaltraj.models.dual_scale_fusion import DualScaleFusion
@@ -51,6 +52,10 @@ class CausalTrajHost(nn.Module):
     mode_embeddings: the decoder adds a learned embedding per mode to its context (:class:`CausalDecoder`).
     input_scale: multiplies the agents' positions and velocities (m, m/s) before the temporal encoder.
     output_scale: metres per unit of the decoder's outputs (steps and Laplace scales, :class:`CausalDecoder`).
+    dropout: in training, the probability of zeroing each unit of every attention block's residual
+        update (multi-view attention, progressive fusion, the spatial encoder's graph attention) and
+        of the composite tokens Ỹ before the decoder; 0 (default) draws no mask at all. In the
+        wrapped model the factual and counterfactual passes draw independent masks.
     """
 
     def __init__(
@@ -74,6 +79,7 @@ class CausalTrajHost(nn.Module):
         mode_embeddings: bool = False,
         input_scale: float = 0.1,
         output_scale: float = 10.0,
+        dropout: float = 0.0,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -82,10 +88,15 @@ class CausalTrajHost(nn.Module):
         self.bev_agent_channels = [int(c) for c in bev_agent_channels]
         self.num_modes, self.context_dim, self.future_steps = num_modes, dim, future_steps
         self.temporal = TemporalEncoder(agent_features, dim, input_scale)
-        self.spatial = None if map_features is None else SpatialEncoder(map_features, dim, spatial_layers, num_heads)
+        self.context_dropout = residual_dropout(dropout)  # checks 0 ≤ dropout < 1 first
+        self.spatial = (
+            None
+            if map_features is None
+            else SpatialEncoder(map_features, dim, spatial_layers, num_heads, dropout=dropout)
+        )
         self.bev_encoder = None if bev_channels is None else BEVEncoder(bev_channels, dim)
-        self.multi_view = TargetedMultiViewAttention(dim, num_heads)
-        self.progressive = CrossModalProgressiveFusion(dim, num_modes, progressive_stages, num_heads)
+        self.multi_view = TargetedMultiViewAttention(dim, num_heads, dropout=dropout)
+        self.progressive = CrossModalProgressiveFusion(dim, num_modes, progressive_stages, num_heads, dropout=dropout)
         self.dual_scale = DualScaleFusion(dim) if dual_scale else None
         self.composite = nn.Sequential(nn.Linear(2 * dim if dual_scale else dim, dim), nn.ReLU(), nn.Linear(dim, dim))
         self.decoder = CausalDecoder(
@@ -186,7 +197,7 @@ class CausalTrajHost(nn.Module):
         if self.dual_scale is not None:
             g = self.dual_scale(x_attn, tokens.neighbours, tokens.neighbour_mask)
             parts.append(g.unsqueeze(1).expand_as(q))
-        return self.composite(torch.cat(parts, -1)), endpoints
+        return self.context_dropout(self.composite(torch.cat(parts, -1))), endpoints
 
     def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
         """The causal decoder's per-step GRU states, ``B × K × T_f × D`` (no noise is drawn)."""

@@ -12,14 +12,14 @@ class TargetedMultiViewAttention(nn.Module):
     """X_s = Attn(X^h, S^{h,i}), X_b = Attn(X^h, B^h), X_t = Attn(X^h, T^h); an MLP aggregates
     [X^h, X_s, X_b, X_t] into X_attn^i. An absent view (no map, no BEV) contributes zeros.
 
-    All inputs ``B × … × D``; returns ``B × D``.
+    All inputs ``B × … × D``; returns ``B × D``. ``dropout``: of the attention blocks' residual updates.
     """
 
-    def __init__(self, dim: int, num_heads: int = 4) -> None:
+    def __init__(self, dim: int, num_heads: int = 4, dropout: float = 0.0) -> None:
         super().__init__()
-        self.spatial = CrossAttentionBlock(dim, num_heads)
-        self.bev = CrossAttentionBlock(dim, num_heads)
-        self.temporal = CrossAttentionBlock(dim, num_heads)
+        self.spatial = CrossAttentionBlock(dim, num_heads, dropout=dropout)
+        self.bev = CrossAttentionBlock(dim, num_heads, dropout=dropout)
+        self.temporal = CrossAttentionBlock(dim, num_heads, dropout=dropout)
         self.aggregate = nn.Sequential(nn.Linear(4 * dim, dim), nn.ReLU(), nn.Linear(dim, dim))
 
     def forward(

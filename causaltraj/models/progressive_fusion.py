@@ -15,13 +15,14 @@ from causaltraj.layers.attention import CrossAttentionBlock, SelfAttentionBlock
 
 
 class CrossModalProgressiveFusion(nn.Module):
-    """Args: dim: D. num_modes: K. stages: T_rec (1 = the single-stage anchor of ablation B)."""
+    """Args: dim: D. num_modes: K. stages: T_rec (1 = the single-stage anchor of ablation B).
+    dropout: of the attention blocks' residual updates (training only)."""
 
-    def __init__(self, dim: int, num_modes: int, stages: int = 2, num_heads: int = 4) -> None:
+    def __init__(self, dim: int, num_modes: int, stages: int = 2, num_heads: int = 4, dropout: float = 0.0) -> None:
         super().__init__()
         self.queries = nn.Parameter(torch.randn(num_modes, dim) * 0.1)
-        self.scene = nn.ModuleList(CrossAttentionBlock(dim, num_heads) for _ in range(stages))
-        self.modes = nn.ModuleList(SelfAttentionBlock(dim, num_heads) for _ in range(stages))
+        self.scene = nn.ModuleList(CrossAttentionBlock(dim, num_heads, dropout=dropout) for _ in range(stages))
+        self.modes = nn.ModuleList(SelfAttentionBlock(dim, num_heads, dropout=dropout) for _ in range(stages))
         self.endpoint = nn.ModuleList(nn.Linear(dim, 2) for _ in range(stages))
         self.anchor_embed = nn.Sequential(nn.Linear(2, dim), nn.ReLU(), nn.Linear(dim, dim))
 

@@ -14,18 +14,25 @@ class SpatialEncoder(nn.Module):
 
     Args:
         map_features: F_m. dim: D. num_layers: graph-attention layers. position_scale: multiplies x, y.
+        dropout: of the graph-attention blocks' residual updates (training only).
 
     ``polylines`` B × N_m × P × F_m, ``mask`` B × N_m × P → tokens B × N_m × D (0 at padding).
     """
 
     def __init__(
-        self, map_features: int, dim: int, num_layers: int = 1, num_heads: int = 4, position_scale: float = 0.1
+        self,
+        map_features: int,
+        dim: int,
+        num_layers: int = 1,
+        num_heads: int = 4,
+        position_scale: float = 0.1,
+        dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.position_scale = position_scale
         self.point_in = nn.Linear(map_features, dim)
         self.gru = nn.GRU(dim, dim, batch_first=True)
-        self.graph = nn.ModuleList(SelfAttentionBlock(dim, num_heads) for _ in range(num_layers))
+        self.graph = nn.ModuleList(SelfAttentionBlock(dim, num_heads, dropout=dropout) for _ in range(num_layers))
 
     def forward(self, polylines: Tensor, mask: Tensor) -> Tensor:
         b, n, p, f = polylines.shape

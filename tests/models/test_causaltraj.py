@@ -254,3 +254,28 @@ def test_mode_embeddings_separate_modes_whose_tokens_are_equal():
     default = CausalTrajHost(num_modes=6, map_features=None, bev_channels=None)
     assert default.decoder.mode_embedding is None
     assert CausalTrajHost(num_modes=6, mode_embeddings=True).decoder.mode_embedding.shape == (6, 64)
+
+
+def test_dropout_acts_in_training_only_and_leaves_the_weights_as_they_are(synthetic_batch):
+    plain, dropped = small(variant="D"), small(variant="D", dropout=0.3)
+    # no parameter and no initialisation draw of its own: the same weights, and checkpoints load either way
+    assert list(plain.state_dict()) == list(dropped.state_dict())
+    assert all(torch.equal(a, b) for a, b in zip(plain.state_dict().values(), dropped.state_dict().values()))
+    # every attention block (3 views, 2 stages × 2, 1 graph layer) and the composite tokens
+    rates = [m.p for m in dropped.modules() if isinstance(m, torch.nn.Dropout)]
+    assert rates == [0.3] * 9 and not [m for m in plain.modules() if isinstance(m, torch.nn.Dropout)]
+    plain.eval(), dropped.eval()
+    with torch.no_grad():
+        assert torch.equal(plain(synthetic_batch).trajectories, dropped(synthetic_batch).trajectories)
+    plain.train(), dropped.train()
+    with torch.no_grad():
+        torch.manual_seed(1)
+        first = dropped(synthetic_batch).trajectories
+        second = dropped(synthetic_batch).trajectories
+        assert not torch.allclose(first, second)
+        rng = torch.get_rng_state()
+        again = plain(synthetic_batch).trajectories
+        assert torch.equal(rng, torch.get_rng_state())  # p = 0 draws no mask
+        assert torch.equal(again, plain(synthetic_batch).trajectories)
+    with pytest.raises(ValueError, match=r"dropout must be in \[0, 1\), got 1.0"):
+        small(dropout=1.0)
