@@ -70,6 +70,7 @@ read -r -a SEEDS <<< "${ZOO_SEEDS:-0 1 2 3 4}"
 for seed in "${SEEDS[@]}"; do
   [[ $seed =~ ^[0-4]$ ]] || { echo "ZOO_SEEDS: seeds are 0-4, got '$seed'" >&2; exit 2; }
 done
+WEIGHT_DECAY=0  # set to 1 by the apollo-decay part only (never taken from the environment)
 decay_of() {  # decay_of CONFIG: the override of its chosen weight decay (WD_<CONFIG>) when the table uses one
   [[ ${WEIGHT_DECAY:-0} == 1 ]] || return 0
   local name=${1%_causal}

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from causaltraj.eval.compare import run_config
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
+from causaltraj.experiment.protocol import checking_settings_only
 from causaltraj.experiment.record import RunRecord
 from causaltraj.tool_args import ToolParser
 
@@ -103,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
         overrides += ["--trainer.max_epochs", str(args.max_epochs)]
     out = Path(args.out)
     results: list[RunRecord] = []
+    with checking_settings_only():  # every run folder against its settings, before the first run
+        for v in args.variants:
+            spec = variant_spec(args.config, v, args.variant_arg)
+            run_config(spec, args.splits, args.split_arg, args.seed, overrides, None, 0, out)
     for i, v in enumerate(args.variants):
         print(f"[ablation] {i + 1}/{len(args.variants)}: variant {v}", flush=True)
         results += run_config(

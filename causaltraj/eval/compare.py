@@ -27,7 +27,7 @@ from pathlib import Path
 
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
 from causaltraj.experiment.factory import parse_run
-from causaltraj.experiment.protocol import TestCondition, run_conditions
+from causaltraj.experiment.protocol import TestCondition, checking_settings_only, run_conditions
 from causaltraj.experiment.record import RunRecord
 from causaltraj.tool_args import ToolParser
 
@@ -69,6 +69,7 @@ def run_config(
         [split_condition(s, split_arg) for s in splits],
         ckpt=ckpt,
         latency_repeats=latency_repeats,
+        extra_settings={"split_arg": split_arg},
     )
 
 
@@ -171,6 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.max_epochs is not None:
         overrides += ["--trainer.max_epochs", str(args.max_epochs)]
     results: list[RunRecord] = []
+    # every run folder is checked against its settings before the first run starts
+    with checking_settings_only():
+        for i, config in enumerate(args.configs):
+            ckpt = args.ckpts[i] if args.ckpts else None
+            run_config(config, args.splits, args.split_arg, args.seed, overrides, ckpt, 0, Path(args.out))
     for i, config in enumerate(args.configs):
         print(f"[compare] {i + 1}/{len(args.configs)}: {config}", flush=True)
         ckpt = args.ckpts[i] if args.ckpts else None

@@ -43,7 +43,7 @@ from causaltraj.eval.tables import (
     write_csv,
 )
 from causaltraj.experiment.factory import build, datamodule_dt, parse_run
-from causaltraj.experiment.protocol import TestCondition, run_conditions
+from causaltraj.experiment.protocol import TestCondition, checking_settings_only, run_conditions
 from causaltraj.experiment.record import RunRecord
 from causaltraj.tool_args import ToolParser
 
@@ -136,6 +136,7 @@ def run_model(
             [condition(test) for test in domains],
             ckpt=ckpts.get(train),
             prepare=prepare,
+            extra_settings={"train_attr": train_attr, "test_attr": test_attr, "domains": list(domains)},
         )
     return cells
 
@@ -322,6 +323,9 @@ def main(argv: list[str] | None = None) -> int:
         overrides += ["--trainer.max_epochs", str(args.max_epochs)]
     out = Path(args.out)
     cells: list[RunRecord] = []
+    with checking_settings_only():  # every run folder against its settings, before the first run
+        for i, spec in enumerate(args.configs):
+            run_model(spec, domains, args.seed, overrides, ckpts[names[i]], out, args.train_attr, args.test_attr)
     for i, spec in enumerate(args.configs):
         print(f"[generalisation] {i + 1}/{len(args.configs)}: {spec}", flush=True)
         cells += run_model(spec, domains, args.seed, overrides, ckpts[names[i]], out, args.train_attr, args.test_attr)

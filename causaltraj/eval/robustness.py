@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 from causaltraj.eval.tables import atomic_write_text, fmt, markdown_table, write_csv
 from causaltraj.experiment.factory import datamodule_dt, parse_run
-from causaltraj.experiment.protocol import TestCondition, run_conditions
+from causaltraj.experiment.protocol import TestCondition, checking_settings_only, run_conditions
 from causaltraj.experiment.record import RunRecord
 from causaltraj.tool_args import ToolParser
 
@@ -102,7 +102,14 @@ def run_model(
     condition; failures become error rows, finished conditions are stored and skipped on a rerun."""
     name, config, own = parse_run(spec)
     return run_conditions(
-        name, config, [*own, *overrides], seed, out_dir / name, [perturbation(c, delta) for c in conditions], ckpt=ckpt
+        name,
+        config,
+        [*own, *overrides],
+        seed,
+        out_dir / name,
+        [perturbation(c, delta) for c in conditions],
+        ckpt=ckpt,
+        extra_settings={"delta": delta},
     )
 
 
@@ -199,6 +206,10 @@ def main(argv: list[str] | None = None) -> int:
         overrides += ["--trainer.max_epochs", str(args.max_epochs)]
     out = Path(args.out)
     results: list[RunRecord] = []
+    with checking_settings_only():  # every run folder against its settings, before the first run
+        for i, spec in enumerate(args.configs):
+            ckpt = args.ckpts[i] if args.ckpts else None
+            run_model(spec, args.conditions, args.seed, overrides, ckpt, out, args.delta)
     for i, spec in enumerate(args.configs):
         print(f"[robustness] {i + 1}/{len(args.configs)}: {spec}", flush=True)
         results += run_model(

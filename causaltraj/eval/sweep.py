@@ -54,7 +54,7 @@ from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
 from causaltraj.experiment.record import RunRecord, code_commit, load_records
-from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings
+from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings, settings_difference
 from causaltraj.experiment.tde_from_host import tde_from_host
 from causaltraj.tool_args import ToolParser
 
@@ -114,6 +114,40 @@ def run_one(
         os.chdir(here)
     record.save(result_file)
     return record
+
+
+#: override keys that change how a run is trained or what data it sees (a --tde-from call may add
+#: other keys: the wrapper's own options)
+_TRAINING_KEYS = ("model.optimizer.", "model.lr_scheduler.", "data.", "seed_everything", "trainer.")
+
+
+def checked_host(folder: Path, settings: dict[str, Any]) -> RunRecord:
+    """The finished host run in ``folder`` that a ``--tde-from`` run with ``settings`` evaluates:
+    its record, after checking that it was trained with the same overrides (its config is the
+    host's own, so only the overrides are compared, and the call may add the wrapper's options but
+    no training or data setting; a record from before settings were kept is not checked). Raises
+    ``ValueError`` naming the folder when it has no record or other overrides."""
+    record_file = folder / "result.json"
+    if not record_file.is_file():
+        raise ValueError(
+            f"--tde-from: no finished host run {record_file}; run the host's sweep into the same --out first"
+        )
+    host = RunRecord.load(record_file)
+    if host.settings is not None:
+        for part in ("overrides", "test_overrides"):
+            given, trained = settings[part], host.settings.get(part) or {}
+            # every override of the host's run must be given alike; the call may add the wrapper's
+            # own options (e.g. tde_alphas), but no training or data setting the host did not have
+            differs = settings_difference(trained, given, part, saved_only=True)
+            added = [k for k in given if k not in trained and k.startswith(_TRAINING_KEYS)]
+            if not differs and added:
+                differs = f"{part}.{added[0]}: <unset> vs {given[added[0]]!r}"
+            if differs:
+                raise ValueError(
+                    f"--tde-from: the host run {folder} was trained with other settings than this call gives "
+                    f"({differs}, host vs this call): its weights are not the ones these settings train"
+                )
+    return host
 
 
 #: the commit of the code this process imported (what actually runs), recorded with every result
@@ -328,32 +362,24 @@ def main(argv: Sequence[str]) -> int:
     # every folder this call would reuse is checked before any run starts, so a sweep never trains
     # for hours and then stops at a run that was made with other settings
     wanted: dict[Path, dict[str, Any]] = {}
+    hosts: dict[Path, RunRecord] = {}
     for cfg, _, _, folder, overrides in runs:
         try:
-            wanted[folder] = run_settings([cfg], overrides, test_overrides)
-            check_reusable(folder, wanted[folder])
+            settings = run_settings([cfg], overrides, test_overrides)
+            if folder in wanted and wanted[folder] != settings:
+                parser.error(f"two runs of this call would share the folder {folder} (configs with one name?)")
+            wanted[folder] = settings
+            check_reusable(folder, settings)
+            if args.tde_from is not None:
+                hosts[folder] = checked_host(out / args.tde_from / folder.parent.name / folder.name, settings)
         except ValueError as err:
             parser.error(str(err))
     for cfg, value, seed, folder, overrides in runs:
         if args.tde_from is None:
             run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value, settings=wanted[folder])
             continue
-        host_file = out / args.tde_from / folder.parent.name / folder.name / "result.json"
-        if not host_file.is_file():
-            parser.error(
-                f"--tde-from {args.tde_from}: no finished run {host_file} (axis {value!r}, seed {seed}); "
-                "run the host's sweep into the same --out first"
-            )
         tde_from_host(
-            cfg,
-            seed,
-            folder,
-            overrides,
-            test_overrides,
-            RunRecord.load(host_file),
-            value,
-            commit=_COMMIT,
-            settings=wanted[folder],
+            cfg, seed, folder, overrides, test_overrides, hosts[folder], value, commit=_COMMIT, settings=wanted[folder]
         )
     # the tables cover every finished run under OUT, so several sweep calls can share one folder
     records = load_records(sorted(out.glob("*/*/seed*/result.json")))

@@ -18,7 +18,9 @@ from __future__ import annotations
 import re
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -121,6 +123,38 @@ def record_path(run_dir: str | Path, key: str) -> Path:
     return Path(run_dir) / "results" / f"{re.sub(r'[^A-Za-z0-9_.=-]+', '_', key)}.json"
 
 
+_CHECK_ONLY: ContextVar[bool] = ContextVar("causaltraj_protocol_check_only", default=False)
+
+
+@contextmanager
+def checking_settings_only() -> Iterator[None]:
+    """Within this block :func:`run_conditions` only checks each run folder's settings (raising
+    :class:`~causaltraj.errors.SettingsMismatchError` for a folder made with other ones) and runs
+    nothing: a tool runs its loop once inside it, then again to run."""
+    token = _CHECK_ONLY.set(True)
+    try:
+        yield
+    finally:
+        _CHECK_ONLY.reset(token)
+
+
+def protocol_settings(
+    config: str, overrides: Sequence[str], seed: int, ckpt: str | None, extra: dict[str, Any] | None = None
+) -> dict[str, Any] | None:
+    """What a protocol run is made with (:func:`~causaltraj.experiment.run_settings.run_settings`
+    plus its ``seed``, the checkpoint it tests and a tool's own ``extra`` options); ``None`` for a
+    config that cannot be read (the build makes that the run's error row)."""
+    try:
+        settings = run_settings([config], overrides)
+    except (OSError, ValueError):
+        return None
+    settings["seed"] = seed
+    settings["weights"] = str(Path(ckpt).resolve()) if ckpt is not None else None
+    if extra:
+        settings["tool"] = dict(extra)
+    return settings
+
+
 def run_conditions(
     name: str,
     config: str,
@@ -131,6 +165,7 @@ def run_conditions(
     ckpt: str | None = None,
     prepare: Callable[[Experiment], None] | None = None,
     latency_repeats: int | None = None,
+    extra_settings: dict[str, Any] | None = None,
 ) -> list[RunRecord]:
     """Fit (or resume, or load ``ckpt``) the config ``config`` with ``overrides`` and ``seed`` in
     ``run_dir``, then test it under every condition; one record per condition, in order.
@@ -140,9 +175,12 @@ def run_conditions(
     (:func:`~causaltraj.experiment.latency_per_scene_ms`, on the CPU, where ``trainer.test`` leaves
     it), once per run. Records already stored are returned as they are (nothing is rebuilt when all
     are); a failed build, fit or test is a record with its ``error`` (and is not stored). The run's
-    settings (:func:`~causaltraj.experiment.run_settings.run_settings`, with the ``ckpt`` it tests)
-    are kept in ``run_dir/settings.json``; a ``run_dir`` made with other settings raises
-    :class:`~causaltraj.errors.SettingsMismatchError` before anything runs.
+    settings (:func:`protocol_settings`: the config, overrides, seed, the ``ckpt`` it tests and a
+    tool's ``extra_settings`` such as a perturbation's step offset) are kept in
+    ``run_dir/settings.json``; a ``run_dir`` made with other settings raises
+    :class:`~causaltraj.errors.SettingsMismatchError` before anything runs. Inside
+    :func:`checking_settings_only` nothing runs: the settings are checked and ``[]`` is returned,
+    so a tool checks every folder of a command before its first run starts.
     """
     from causaltraj.experiment.timing import latency_per_scene_ms
 
@@ -151,13 +189,11 @@ def run_conditions(
     if len(set(paths)) != len(paths):
         raise ValueError(f"{name}: two test conditions share a record file: {[c.key for c in conditions]}")
     # a folder made with other settings is an error, not a row: its records would pass for this run's
-    try:
-        settings: dict[str, Any] | None = run_settings([config], overrides)
-    except (OSError, ValueError):
-        settings = None  # an unreadable config: the build below makes it this run's error row
+    settings = protocol_settings(config, overrides, seed, ckpt, extra_settings)
     if settings is not None:
-        settings["weights"] = str(Path(ckpt).resolve()) if ckpt is not None else None
         check_reusable(run_dir, settings)
+    if _CHECK_ONLY.get():
+        return []
     records = [
         RunRecord.load(p) if p.is_file() else RunRecord(name, config, seed, **c.fields)
         for p, c in zip(paths, conditions, strict=True)

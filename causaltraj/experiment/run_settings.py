@@ -13,8 +13,9 @@ command-line overrides, as ``key → value`` with ``init_args`` dropped from the
 init_args.optimizer.init_args.lr`` and ``--model.optimizer.lr`` are one setting). Two kinds of
 option are not settings and may change between calls:
 
-* locations (:data:`LOCATION_KEYS`): where the data or outputs are, which differs between machines
-  holding the same data (``--data.root``, ``--data.predict_file``, cache folders);
+* locations (:func:`is_location`): where the data or outputs are, which differs between machines
+  holding the same data (``--data.root``, ``--data.cache_root``, ``--data.predict_file``, cache
+  folders);
 * the training budget and console output (:data:`BUDGET_KEYS`): a resumed run may be given more
   epochs or time.
 """
@@ -26,8 +27,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-#: the last part of an option's key that names a location, not a setting
-LOCATION_KEYS = frozenset({"root", "predict_file", "cache_dir", "default_root_dir", "dirpath", "save_dir"})
+#: last parts of an option's key that name a location, besides any ending in ``root`` or ``_dir``
+LOCATION_KEYS = frozenset({"predict_file", "dirpath"})
 #: trainer options a later call may change: the budget (a resumed fit may train longer) and output
 BUDGET_KEYS = frozenset(
     {
@@ -67,8 +68,15 @@ def parse_overrides(overrides: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def is_location(key: str) -> bool:
+    """Whether the option ``key`` (dotted) names where something is (``data.root``,
+    ``data.cache_root``, ``trainer.default_root_dir``, ``data.predict_file``), not what is run."""
+    last = key.rsplit(".", 1)[-1]
+    return last.endswith("root") or last.endswith("_dir") or last in LOCATION_KEYS
+
+
 def _is_setting(key: str) -> bool:
-    return key.rsplit(".", 1)[-1] not in LOCATION_KEYS and key not in BUDGET_KEYS
+    return not is_location(key) and key not in BUDGET_KEYS
 
 
 def run_settings(
@@ -139,7 +147,25 @@ def settings_difference(saved: Any, wanted: Any, where: str = "", saved_only: bo
                     return found
             return None
         saved, wanted = list(saved), list(wanted)
-    return None if saved == wanted else f"{where}: {saved!r} vs {wanted!r}"
+    return None if _as_value(saved) == _as_value(wanted) else f"{where}: {saved!r} vs {wanted!r}"
+
+
+def _as_value(value: Any) -> Any:
+    """An override's text as the value it stands for, so that ``2e-3`` and ``0.002``, or ``[1,2]``
+    and ``[1, 2]``, are one setting; anything else as it is."""
+    if not isinstance(value, str):
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        pass
+    import yaml
+
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError:
+        return value
+    return parsed if isinstance(parsed, (list, dict, bool, int, float)) or parsed is None else value
 
 
 def saved_settings(folder: str | os.PathLike) -> tuple[dict[str, Any] | None, Path | None]:
@@ -168,6 +194,18 @@ def saved_settings(folder: str | os.PathLike) -> tuple[dict[str, Any] | None, Pa
     return None, None
 
 
+def holds_results(folder: str | os.PathLike) -> bool:
+    """Whether ``folder`` holds anything a later call would reuse: a record (a sweep's
+    ``result.json``, a protocol's ``results/*.json``) or a checkpoint to resume from. A folder whose
+    run failed before its first checkpoint holds nothing, and its settings may be replaced."""
+    folder = Path(folder)
+    return (
+        (folder / "result.json").is_file()
+        or any(folder.glob("results/*.json"))
+        or any(folder.glob("checkpoints/*.ckpt"))
+    )
+
+
 def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
     """Raise :class:`~causaltraj.errors.SettingsMismatchError` (a ``ValueError``) when the run in
     ``folder`` was started with other settings than ``wanted`` (what this call would train and
@@ -176,8 +214,8 @@ def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
     from causaltraj.errors import SettingsMismatchError
 
     saved, source = saved_settings(folder)
-    if saved is None:
-        return
+    if saved is None or (source is not None and source.name == SETTINGS_FILE and not holds_results(folder)):
+        return  # nothing to reuse: a run that failed before its first checkpoint starts afresh
     differs = settings_difference(saved, wanted)
     if differs:
         raise SettingsMismatchError(
@@ -188,12 +226,14 @@ def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
 
 
 def keep_settings(folder: str | os.PathLike, settings: dict[str, Any]) -> None:
-    """Write ``folder/settings.json`` (atomically) unless it exists: the settings a run starts with."""
+    """Write ``folder/settings.json`` (atomically): the settings a run starts with. An existing file
+    is kept while the folder holds results or checkpoints (:func:`holds_results`) — they were made
+    with it — and replaced otherwise (a start that failed)."""
     import json
 
     from causaltraj.io_files import atomic_write_bytes
 
     path = Path(folder) / SETTINGS_FILE
-    if not path.is_file():
+    if not path.is_file() or not holds_results(folder):
         Path(folder).mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(path, json.dumps(settings, indent=1, sort_keys=True).encode())

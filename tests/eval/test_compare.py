@@ -74,3 +74,9 @@ def test_compare_writes_tables_with_relative_change_and_failed_runs(tmp_path, mo
     err = capsys.readouterr().err
     assert str(tmp_path / "cmp" / "gru") in err and "overrides.model.optimizer.lr: <unset> vs '0.5'" in err
     assert record.stat().st_mtime_ns == stamp
+    # ... also when the folder that does not fit comes after one that would run: nothing runs
+    fresh = ["compare", "--configs", f"fresh::{CONFIGS / 'gru.yaml'}::", *changed[2:]]
+    assert main(fresh) == 2 and not (tmp_path / "cmp" / "fresh").exists()
+    # another seed is another run, not the stored one
+    assert main([*args[: -len(TINY)], "--seed", "1", *TINY]) == 2
+    assert "seed: 0 vs 1" in capsys.readouterr().err

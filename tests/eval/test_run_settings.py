@@ -12,6 +12,7 @@ from causaltraj.experiment.record import RunRecord
 from causaltraj.experiment.run_settings import (
     SETTINGS_FILE,
     check_reusable,
+    keep_settings,
     parse_overrides,
     run_settings,
     settings_difference,
@@ -105,14 +106,56 @@ def test_a_sweep_reuses_a_run_only_for_its_settings(tmp_path, capsys):
     assert not (run / "result.json").exists()
     # another run in the same call that does not fit stops the call before the first one trains
     other = out / "gru" / "all" / "seed1"
-    other.mkdir(parents=True)
+    (other / "checkpoints").mkdir(parents=True)
+    (other / "checkpoints" / "last.ckpt").write_bytes(b"made with the settings below")
     (other / SETTINGS_FILE).write_text(json.dumps({"configs": [], "overrides": {}, "test_overrides": {}}))
     with pytest.raises(SystemExit):
         main(["--configs", str(CONFIGS / "gru.yaml"), "--seeds", "0", "1", "--out", str(out), "--", *TINY])
     assert str(other) in capsys.readouterr().err and not (run / "result.json").exists()
+    # a --tde-from run with other overrides than its host's run: refused, naming the host
+    assert main(base) == 0
+    tde = ["--configs", str(CONFIGS / "gru_causal.yaml"), "--seeds", "0", "--out", str(out), "--tde-from", "gru"]
+    with pytest.raises(SystemExit):
+        main([*tde, "--", *TINY, "--model.init_args.optimizer.init_args.lr=0.5"])
+    err = capsys.readouterr().err
+    assert f"host run {run}" in err and "overrides.model.optimizer.lr: <unset> vs '0.5'" in err
+    assert not (out / "gru_causal").exists()
+    # two configs with one name would share a folder: refused before either runs
+    twin = tmp_path / "other" / "gru.yaml"
+    twin.parent.mkdir()
+    twin.write_text((CONFIGS / "gru.yaml").read_text().replace("hidden_dim: 64", "hidden_dim: 32"))
+    with pytest.raises(SystemExit):
+        main(["--configs", str(CONFIGS / "gru.yaml"), str(twin), "--seeds", "5", "--out", str(out), "--", *TINY])
+    assert "would share the folder" in capsys.readouterr().err and not (out / "gru" / "all" / "seed5").exists()
+
+
+def test_locations_and_spellings_of_one_value_are_one_setting(tmp_path):
+    config = tmp_path / "a.yaml"
+    config.write_text("model: {lr: 0.1}\n")
+    a = run_settings([config], ["--data.cache_root=/a", "--trainer.default_root_dir=x", "--m.lr=2e-3", "--m.l=[1,2]"])
+    b = run_settings([config], ["--data.cache_root=/b", "--m.lr=0.002", "--m.l=[1, 2]"])
+    assert settings_difference(a, b) is None
+    assert settings_difference(a, run_settings([config], ["--m.lr=0.003", "--m.l=[1,2]"])) == (
+        "overrides.m.lr: '2e-3' vs '0.003'"
+    )
+
+
+def test_a_run_that_failed_before_its_first_checkpoint_starts_afresh(tmp_path):
+    # its settings.json is the only thing in the folder: nothing to reuse, so other settings pass
+    # and replace it; once a checkpoint exists the folder is held to its settings
+    keep_settings(tmp_path, {"overrides": {"lr": "0.5"}})
+    check_reusable(tmp_path, {"overrides": {"lr": "0.1"}})
+    keep_settings(tmp_path, {"overrides": {"lr": "0.1"}})
+    assert json.loads((tmp_path / SETTINGS_FILE).read_text()) == {"overrides": {"lr": "0.1"}}
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"x")
+    keep_settings(tmp_path, {"overrides": {"lr": "0.7"}})  # kept: the checkpoint was made with 0.1
+    with pytest.raises(ValueError, match="overrides.lr: '0.1' vs '0.7'"):
+        check_reusable(tmp_path, {"overrides": {"lr": "0.7"}})
 
 
 def test_a_damaged_settings_file_is_named(tmp_path):
+    (tmp_path / "result.json").write_text("{}")  # something to reuse, so the settings are read
     (tmp_path / SETTINGS_FILE).write_text('{"configs": [')
     with pytest.raises(ValueError, match=f"{SETTINGS_FILE}: not a run's settings"):
         check_reusable(tmp_path, {})
