@@ -7,6 +7,8 @@
 * :func:`save_checked` / :func:`load_checked` — a checksummed cache format for anything
   ``torch.save`` accepts (torch is imported when they are called).
 * :func:`checked_read` ``(path, load, what)`` — any loader, with a damaged file reported by name.
+* :func:`read_json_object` ``(path, what)`` — a JSON file that must hold one object (a record, a
+  run's settings), with a damaged or wrong-shaped file reported by name.
 
 :mod:`causaltraj.io` re-exports all of them next to the Lightning pieces; this module exists so that
 the console script and the tools can write files before (or without) importing torch.
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import os
 import struct
 import tempfile
@@ -130,3 +133,16 @@ def checked_read(path: str | os.PathLike, load: Callable[[Path], T], what: str) 
             f"{path}: cannot read it as {what} ({path.stat().st_size} bytes on disk; "
             f"truncated or damaged?): {type(err).__name__}: {err}"
         ) from err
+
+
+def read_json_object(path: str | os.PathLike, what: str) -> dict[str, Any]:
+    """The JSON object stored at ``path``. A file that is not JSON (truncated, not UTF-8) or holds
+    another JSON value is a ``ValueError`` that names it and ``what`` it should be (e.g. ``"a run
+    record"``); a missing file is ``FileNotFoundError``."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not {what} (a JSON object): {err}") from err
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not {what} (a JSON object): holds a {type(data).__name__}")
+    return data

@@ -82,7 +82,7 @@ def run_one(
         return RunRecord.load(result_file)
     folder.mkdir(parents=True, exist_ok=True)
     if settings is not None:
-        keep_settings(folder, settings)
+        settings = keep_settings(folder, settings)
     here = Path.cwd()
     os.chdir(folder)
     try:

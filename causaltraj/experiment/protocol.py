@@ -202,7 +202,7 @@ def run_conditions(
     if not todo:
         return records
     if settings is not None:
-        keep_settings(run_dir, settings)
+        settings = keep_settings(run_dir, settings)
     try:
         exp = build(config, overrides, seed, run_dir=run_dir)
         if prepare is not None:

@@ -15,6 +15,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from causaltraj.io_files import read_json_object
+
 
 def code_commit() -> str | None:
     """The short git commit of this package's checkout (``None`` outside a git checkout). Call it at
@@ -132,12 +134,7 @@ class RunRecord:
     def load(cls, path: str | os.PathLike) -> RunRecord:
         """The record stored at ``path``; a damaged file (truncated, or JSON that is not an object
         of record fields) is a ``ValueError`` naming it."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path}: not a run record (a JSON object): {err}") from err
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: not a run record (a JSON object): holds a {type(data).__name__}")
+        data = read_json_object(path, "a run record")
         try:
             return cls.from_dict(data)
         except (TypeError, ValueError, AttributeError) as err:

@@ -27,6 +27,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from causaltraj.io_files import read_json_object
+
 #: last parts of an option's key that name a location, besides any ending in ``root`` or ``_dir``
 LOCATION_KEYS = frozenset({"predict_file", "dirpath"})
 #: trainer options a later call may change: the budget (a resumed fit may train longer) and output
@@ -111,9 +113,9 @@ def _drop_locations(value: Any, where: str = "") -> Any:
         out = {}
         for key, item in value.items():
             path = setting_key(f"{where}.{key}" if where else str(key))
-            if str(key) == "init_args":
-                out[key] = _drop_locations(item, where)
-            elif _is_setting(path):
+            # `setting_key` drops `init_args` from the path, so its contents are judged by their
+            # own keys below the owner's path
+            if _is_setting(path):
                 out[key] = _drop_locations(item, path)
         return out
     if isinstance(value, list):
@@ -173,19 +175,11 @@ def saved_settings(folder: str | os.PathLike) -> tuple[dict[str, Any] | None, Pa
     ``settings.json``, else its record's ``settings`` (a record restored without the folder's other
     files); ``(None, None)`` for a new folder or a run from before settings were kept (it cannot be
     checked). A damaged file is a ``ValueError`` naming it."""
-    import json
-
     from causaltraj.experiment.record import RunRecord
 
     started = Path(folder) / SETTINGS_FILE
     if started.is_file():
-        try:
-            settings = json.loads(started.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{started}: not a run's settings (a JSON object): {err}") from err
-        if not isinstance(settings, dict):
-            raise ValueError(f"{started}: not a run's settings (a JSON object): holds a {type(settings).__name__}")
-        return settings, started
+        return read_json_object(started, "a run's settings"), started
     result = Path(folder) / "result.json"
     if result.is_file():
         settings = RunRecord.load(result).settings
@@ -225,15 +219,20 @@ def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
         )
 
 
-def keep_settings(folder: str | os.PathLike, settings: dict[str, Any]) -> None:
-    """Write ``folder/settings.json`` (atomically): the settings a run starts with. An existing file
-    is kept while the folder holds results or checkpoints (:func:`holds_results`) — they were made
-    with it — and replaced otherwise (a start that failed)."""
+def keep_settings(folder: str | os.PathLike, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """Write ``folder/settings.json`` (atomically): the settings a run starts with, and return them.
+    An existing file is kept while the folder holds results or checkpoints (:func:`holds_results`) —
+    they were made with it — and replaced otherwise (a start that failed). A folder that holds results
+    or checkpoints but no settings (a run begun before settings were kept, now resumed) is not
+    stamped: what it was begun with is unknown, so ``None`` is returned and its record holds no
+    settings either, as records from before settings were kept hold none."""
     import json
 
     from causaltraj.io_files import atomic_write_bytes
 
     path = Path(folder) / SETTINGS_FILE
-    if not path.is_file() or not holds_results(folder):
-        Path(folder).mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(path, json.dumps(settings, indent=1, sort_keys=True).encode())
+    if holds_results(folder):
+        return settings if path.is_file() else None
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, json.dumps(settings, indent=1, sort_keys=True).encode())
+    return settings

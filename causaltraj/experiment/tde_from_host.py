@@ -79,7 +79,7 @@ def tde_from_host(
     # tools (causaltraj curves) tell this folder from a training run's before its record exists
     atomic_write_bytes(folder / WEIGHTS_FROM_FILE, f"{host.folder}\n".encode())
     if settings is not None:
-        keep_settings(folder, settings)
+        settings = keep_settings(folder, settings)
     here = Path.cwd()
     os.chdir(folder)
     try:

@@ -15,6 +15,7 @@ from causaltraj.experiment.run_settings import (
     keep_settings,
     parse_overrides,
     run_settings,
+    saved_settings,
     settings_difference,
 )
 from tests.quick_fit import quick_fit_args
@@ -168,3 +169,19 @@ def test_a_run_from_before_settings_were_kept_is_reused(tmp_path):
     # records of earlier sweeps have no settings: they cannot be checked, and load as before
     RunRecord("gru", "gru.yaml", 0, metrics={"ade": 1.0}).save(tmp_path / "result.json")
     check_reusable(tmp_path, {"configs": [], "overrides": {"x": "1"}, "test_overrides": {}})
+
+
+def test_a_resumed_run_from_before_settings_were_kept_is_not_stamped(tmp_path):
+    # its checkpoint was made with settings nobody recorded: writing this call's settings would
+    # claim a check that never happened, so the folder stays unstamped and the record holds none
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"x")
+    wanted = {"configs": [], "overrides": {"lr": "0.1"}, "test_overrides": {}}
+    check_reusable(tmp_path, wanted)
+    assert keep_settings(tmp_path, wanted) is None
+    assert not (tmp_path / SETTINGS_FILE).exists()
+    assert saved_settings(tmp_path) == (None, None)
+    # a new folder is stamped, and the settings come back for its record
+    fresh = tmp_path / "fresh"
+    assert keep_settings(fresh, wanted) == wanted
+    assert json.loads((fresh / SETTINGS_FILE).read_text()) == wanted
