@@ -53,7 +53,7 @@ from typing import Any
 from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
-from causaltraj.experiment.record import RunRecord, code_commit, load_records
+from causaltraj.experiment.record import RunRecord, code_commit, load_records, record_digest
 from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings, settings_difference
 from causaltraj.experiment.tde_from_host import tde_from_host
 from causaltraj.tool_args import ToolParser
@@ -148,6 +148,22 @@ def checked_host(folder: Path, settings: dict[str, Any]) -> RunRecord:
                     f"({differs}, host vs this call): its weights are not the ones these settings train"
                 )
     return host
+
+
+def check_same_weights(folder: Path, host_folder: Path, digest: str) -> None:
+    """A finished ``--tde-from`` evaluation in ``folder`` is reused only while its host run is the one
+    it evaluated: ``ValueError`` naming both when the host's record (``digest``) changed since, i.e.
+    the host was made again and the evaluation reports weights that no longer exist. Evaluations from
+    before the digest was kept are not checked."""
+    result = folder / "result.json"
+    if not result.is_file():
+        return
+    earlier = RunRecord.load(result).weights_digest
+    if earlier is not None and earlier != digest:
+        raise ValueError(
+            f"--tde-from: the host run {host_folder} was made again after {result} evaluated it (its "
+            f"record changed): remove {result} to evaluate the host's new weights"
+        )
 
 
 #: the commit of the code this process imported (what actually runs), recorded with every result
@@ -363,6 +379,7 @@ def main(argv: Sequence[str]) -> int:
     # for hours and then stops at a run that was made with other settings
     wanted: dict[Path, dict[str, Any]] = {}
     hosts: dict[Path, RunRecord] = {}
+    digests: dict[Path, str] = {}
     for cfg, _, _, folder, overrides in runs:
         try:
             settings = run_settings([cfg], overrides, test_overrides)
@@ -371,7 +388,10 @@ def main(argv: Sequence[str]) -> int:
             wanted[folder] = settings
             check_reusable(folder, settings)
             if args.tde_from is not None:
-                hosts[folder] = checked_host(out / args.tde_from / folder.parent.name / folder.name, settings)
+                host_folder = out / args.tde_from / folder.parent.name / folder.name
+                hosts[folder] = checked_host(host_folder, settings)
+                digests[folder] = record_digest(host_folder / "result.json")
+                check_same_weights(folder, host_folder, digests[folder])
         except ValueError as err:
             parser.error(str(err))
     for cfg, value, seed, folder, overrides in runs:
@@ -379,7 +399,16 @@ def main(argv: Sequence[str]) -> int:
             run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value, settings=wanted[folder])
             continue
         tde_from_host(
-            cfg, seed, folder, overrides, test_overrides, hosts[folder], value, commit=_COMMIT, settings=wanted[folder]
+            cfg,
+            seed,
+            folder,
+            overrides,
+            test_overrides,
+            hosts[folder],
+            value,
+            commit=_COMMIT,
+            settings=wanted[folder],
+            weights_digest=digests[folder],
         )
     # the tables cover every finished run under OUT, so several sweep calls can share one folder
     records = load_records(sorted(out.glob("*/*/seed*/result.json")))

@@ -53,6 +53,7 @@ def tde_from_host(
     axis: str = "",
     commit: str | None = None,
     settings: dict[str, Any] | None = None,
+    weights_digest: str | None = None,
 ) -> RunRecord:
     """Evaluate ``config`` (a ``CausalWrapper`` with ``combine: tde``) on the weights of the
     finished ``host`` run; returns and stores the record as ``folder/result.json`` (returned as it
@@ -130,6 +131,7 @@ def tde_from_host(
             tde_scores={f"{alpha:g}": float(score) for alpha, score in (task.tde_scores or {}).items()},
             params=sum(p.numel() for p in model.parameters()),
             settings=settings,
+            weights_digest=weights_digest,
         )
         record.metrics = test_metrics(tester, str(ckpt), drop_loss=False, verbose=True)
     finally:

@@ -3,6 +3,7 @@ that makes it exact: a TDE-wrapped config trains bit for bit as its host."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -35,7 +36,7 @@ def _sweep(out: Path, config: str, *extra: str, seeds: tuple[str, ...] = ("0",))
     return sweep(["--configs", str(CONFIGS / config), "--seeds", *seeds, "--out", str(out), *extra, "--", *TINY])
 
 
-def test_sweep_tde_from_reuses_the_host_weights(tmp_path):
+def test_sweep_tde_from_reuses_the_host_weights(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert _sweep(out, "gru.yaml", seeds=("0", "1")) == 0
     assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru", seeds=("0", "1")) == 0
@@ -49,6 +50,16 @@ def test_sweep_tde_from_reuses_the_host_weights(tmp_path):
     assert got["tde_alpha"] == min(scores, key=lambda a: (scores[a], a))
     assert (out / "gru_causal" / "all" / "seed0" / "checkpoints" / "tde.ckpt").is_file()
     assert "| gru_causal − gru | minADE_5 | 2 |" in (out / "summary.md").read_text()  # paired as any X / X_causal
+    # the evaluation is reused while its host is the run it evaluated; once the host is made again
+    # (its record replaced), reusing it would report weights that no longer exist: refused by name
+    host_record = out / "gru" / "all" / "seed0" / "result.json"
+    assert got["weights_digest"] == hashlib.sha256(host_record.read_bytes()).hexdigest()
+    assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru") == 0
+    host_record.unlink()
+    assert _sweep(out, "gru.yaml") == 0
+    with pytest.raises(SystemExit):
+        _sweep(out, "gru_causal.yaml", "--tde-from", "gru")
+    assert "was made again" in capsys.readouterr().err
     # α fixed at 0: the wrapper is its host, so every test metric equals the host run's
     zero = tmp_path / "zero"
     assert _sweep(zero, "gru.yaml") == 0
