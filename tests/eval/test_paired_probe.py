@@ -1,0 +1,69 @@
+"""scripts/paired_probe.py: a probe's runs paired by seed with the baseline runs they change."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from causaltraj.experiment.record import RunRecord
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("paired_probe", REPO / "scripts" / "paired_probe.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(folder: Path, axis: str, seed: int, val: float, ade: float, stages: str | None) -> None:
+    settings = {"configs": [], "overrides": {"model.optimizer.lr": "0.002"}, "test_overrides": {}}
+    if stages is not None:
+        settings["overrides"]["model.model.stages"] = stages
+    record = RunRecord(
+        "native",
+        "native.yaml",
+        seed,
+        axis=axis,
+        metrics={"ADE": ade},
+        val_score=val,
+        epochs=30,
+        best_epoch=22,
+        settings=settings,
+    )
+    path = folder / "native" / (axis or "all") / f"seed{seed}" / "result.json"
+    path.parent.mkdir(parents=True)
+    record.save(path)
+
+
+def test_pairs_by_seed_and_names_what_differs(tmp_path):
+    base, probe = tmp_path / "table", tmp_path / "probe"
+    # seed 2 only in the base: left out of the pairs
+    for seed, val, ade in ((0, 1.30, 1.00), (1, 1.40, 1.10), (2, 1.50, 1.20)):
+        _run(base, "", seed, val, ade, None)
+    for seed, val, ade in ((0, 1.20, 1.05), (1, 1.25, 1.00)):
+        _run(probe, "1", seed, val, ade, "1")
+    text = _script().report(base, probe, "native", ["ADE"])
+    assert "paired over seeds [0, 1]" in text
+    assert "model.model.stages: <unset> vs '1'" in text
+    assert "| 0 | 1.300 | 1.200 | 1.000 | 1.050 | 30 (22) | 30 (22) |" in text
+    # val: −0.10 and −0.15 (mean −0.125, probe lower in 2 of 2); ADE: +0.05 and −0.10 (mean −0.025)
+    assert "| probe − base | val | 2 | -0.125 | 0.035 |" in text
+    assert "| probe − base | ADE | 2 | -0.025 | 0.106 |" in text and "| 1 / 2 |" in text
+
+
+def test_refuses_what_it_cannot_pair(tmp_path):
+    script = _script()
+    base, probe = tmp_path / "table", tmp_path / "probe"
+    _run(base, "0.1", 0, 1.3, 1.0, None)
+    _run(base, "0.3", 0, 1.3, 1.0, None)
+    _run(probe, "1", 3, 1.2, 1.0, "1")
+    with pytest.raises(SystemExit, match=r"axis values \['0.1', '0.3'\]"):
+        script.report(base, probe, "native", ["ADE"])
+    with pytest.raises(SystemExit, match="no seed has a finished run in both"):
+        script.report(base, probe, "native", ["ADE"], base_axis="0.1")
+    with pytest.raises(SystemExit, match="no finished run"):
+        script.report(base, probe, "native", ["ADE"], base_axis="0.5")
