@@ -88,7 +88,7 @@ def report(
     head = ["seed", "val (base)", "val (probe)"]
     for m in metrics:
         head += [f"{m} (base)", f"{m} (probe)"]
-    head += ["epochs, best (base)", "epochs, best (probe)"]
+    head += ["epochs (best, from 0), base", "epochs (best, from 0), probe"]
 
     def cell(value: float | None) -> str:
         return "–" if value is None else f"{value:.3f}"

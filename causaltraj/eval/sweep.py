@@ -188,12 +188,14 @@ def _fmt(values: list[float]) -> str:
 
 
 def summarise(records: Sequence[RunRecord], axis_name: str | None, metrics: Sequence[str] | None) -> str:
-    """Markdown: one row per (config, axis value), mean ± std over seeds; then the axis average."""
+    """Markdown: one row per (config, axis value), mean ± std over seeds; then the axis average. The
+    epochs column gives each run's epochs trained and, in brackets, its tested (best) epoch as the
+    records and Lightning count it, from 0 (``causaltraj zoo`` counts it from 1)."""
     names = list(metrics) if metrics else sorted({m for r in records for m in r.metrics})
     groups: dict[tuple[str, str], list[RunRecord]] = {}
     for r in records:
         groups.setdefault((Path(r.config).stem, r.axis), []).append(r)
-    head = ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best)", "fit s", "val"]
+    head = ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best, from 0)", "fit s", "val"]
     rows = []
     for (cfg, axis), rs in groups.items():
         row = [cfg] + ([axis] if axis_name else []) + [",".join(str(r.seed) for r in rs)]

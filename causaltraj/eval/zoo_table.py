@@ -85,7 +85,7 @@ def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str], pairs: Seque
     by_config: dict[str, list[RunRecord]] = {}
     for r in records:
         by_config.setdefault(Path(r.config).stem, []).append(r)
-    head = ["model", "seeds", "runs", *metrics, "params", "epochs (best)", "fit min / run", "weights from"]
+    head = ["model", "seeds", "runs", *metrics, "params", "epochs (best, from 1)", "fit min / run", "weights from"]
     rows = []
     for name, rs in by_config.items():
         per_metric = {m: complete_seed_means(rs, axis_values, m) for m in metrics}
@@ -186,7 +186,7 @@ def split_table(records: Sequence[RunRecord], metrics: Sequence[str]) -> str:
         ]
         for (name, axis), rs in sorted(groups.items())
     ]
-    return markdown_table(["model", "split", "seeds", *metrics, "epochs (best)"], rows)
+    return markdown_table(["model", "split", "seeds", *metrics, "epochs (best, from 1)"], rows)
 
 
 def main(argv: Sequence[str]) -> int:
