@@ -29,12 +29,15 @@ from pathlib import Path
 from causaltraj.eval.sweep import paired_differences
 from causaltraj.eval.tables import markdown_table
 from causaltraj.experiment.record import RunRecord, load_records
-from causaltraj.experiment.run_settings import settings_difference
+from causaltraj.experiment.run_settings import settings_differences
 
 
 def runs_of(folder: Path, config: str, axis: str | None) -> dict[int, RunRecord]:
     """The finished runs of ``config`` in the sweep folder ``folder`` by seed; ``axis`` names the
     axis value when the folder holds several (``SystemExit`` naming them otherwise)."""
+    if not (folder / config).is_dir():
+        made = sorted(p.name for p in folder.glob("*") if p.is_dir())
+        raise SystemExit(f"{folder}: no runs of {config!r} (it holds {made})")
     values = sorted(p.name for p in (folder / config).glob("*") if p.is_dir())
     if axis is None:
         if len(values) != 1:
@@ -50,16 +53,15 @@ def runs_of(folder: Path, config: str, axis: str | None) -> dict[int, RunRecord]
 
 
 def setting_changes(base: Sequence[RunRecord], probe: Sequence[RunRecord]) -> list[str]:
-    """Each distinct first settings difference between a base run and its probe (``base vs probe``),
-    or a note where a record holds no settings."""
+    """Every settings difference between a base run and its probe (``base vs probe``) over the
+    pairs, each once, or a note where a record holds no settings."""
     changes: list[str] = []
     for b, p in zip(base, probe, strict=True):
         if b.settings is None or p.settings is None:
-            found = "a record without settings (made before they were kept): not compared"
+            found = ["a record without settings (made before they were kept): not compared"]
         else:
-            found = settings_difference(b.settings, p.settings) or "none"
-        if found not in changes:
-            changes.append(found)
+            found = list(settings_differences(b.settings, p.settings)) or ["none"]
+        changes += [f for f in found if f not in changes]
     return changes
 
 
@@ -77,11 +79,15 @@ def report(
         raise SystemExit(
             f"no seed has a finished run in both {base_dir} ({sorted(base)}) and {probe_dir} ({sorted(probe)})"
         )
+    for m in metrics:
+        if not all(m in side[s].metrics for side in (base, probe) for s in seeds):
+            known = sorted(set(base[seeds[0]].metrics) & set(probe[seeds[0]].metrics))
+            raise SystemExit(f"test metric {m!r} is not in every paired run's record (they hold {known})")
     lines = [
         f"Base: {base_dir}/{config} (seeds {sorted(base)}); probe: {probe_dir}/{config} (seeds {sorted(probe)}); "
         f"paired over seeds {seeds}.",
         "",
-        "Settings that differ (the first per pair, base vs probe): "
+        "Settings that differ (base vs probe): "
         + "; ".join(setting_changes([base[s] for s in seeds], [probe[s] for s in seeds])),
         "",
     ]
@@ -109,7 +115,10 @@ def report(
             r = side[s]
             extra = {"val": r.val_score} if r.val_score is not None else {}
             paired.append(dataclasses.replace(r, config=label, axis="", metrics={**r.metrics, **extra}))
-    lines.append(paired_differences(paired, [("base", "probe")], ["val", *metrics]))
+    if len(seeds) < 2:
+        lines += ["", "Paired differences need two paired seeds or more: one is not a comparison."]
+    else:
+        lines.append(paired_differences(paired, [("base", "probe")], ["val", *metrics]))
     return "\n".join(lines)
 
 

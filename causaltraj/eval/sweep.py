@@ -53,9 +53,9 @@ from typing import Any
 from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
-from causaltraj.experiment.record import RunRecord, code_commit, load_records, record_digest
+from causaltraj.experiment.record import RunRecord, code_commit, load_records
 from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings, settings_difference
-from causaltraj.experiment.tde_from_host import tde_from_host
+from causaltraj.experiment.tde_from_host import check_same_weights, host_weights_digest, tde_from_host
 from causaltraj.tool_args import ToolParser
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -150,22 +150,6 @@ def checked_host(folder: Path, settings: dict[str, Any]) -> RunRecord:
     return host
 
 
-def check_same_weights(folder: Path, host_folder: Path, digest: str) -> None:
-    """A finished ``--tde-from`` evaluation in ``folder`` is reused only while its host run is the one
-    it evaluated: ``ValueError`` naming both when the host's record (``digest``) changed since, i.e.
-    the host was made again and the evaluation reports weights that no longer exist. Evaluations from
-    before the digest was kept are not checked."""
-    result = folder / "result.json"
-    if not result.is_file():
-        return
-    earlier = RunRecord.load(result).weights_digest
-    if earlier is not None and earlier != digest:
-        raise ValueError(
-            f"--tde-from: the host run {host_folder} was made again after {result} evaluated it (its "
-            f"record changed): remove {result} to evaluate the host's new weights"
-        )
-
-
 #: the commit of the code this process imported (what actually runs), recorded with every result
 _COMMIT = code_commit()
 
@@ -195,7 +179,9 @@ def summarise(records: Sequence[RunRecord], axis_name: str | None, metrics: Sequ
     groups: dict[tuple[str, str], list[RunRecord]] = {}
     for r in records:
         groups.setdefault((Path(r.config).stem, r.axis), []).append(r)
-    head = ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best, from 0)", "fit s", "val"]
+    head = (
+        ["config"] + ([axis_name] if axis_name else []) + ["seeds"] + names + ["epochs (best, from 0)", "fit s", "val"]
+    )
     rows = []
     for (cfg, axis), rs in groups.items():
         row = [cfg] + ([axis] if axis_name else []) + [",".join(str(r.seed) for r in rs)]
@@ -381,7 +367,6 @@ def main(argv: Sequence[str]) -> int:
     # for hours and then stops at a run that was made with other settings
     wanted: dict[Path, dict[str, Any]] = {}
     hosts: dict[Path, RunRecord] = {}
-    digests: dict[Path, str] = {}
     for cfg, _, _, folder, overrides in runs:
         try:
             settings = run_settings([cfg], overrides, test_overrides)
@@ -390,10 +375,9 @@ def main(argv: Sequence[str]) -> int:
             wanted[folder] = settings
             check_reusable(folder, settings)
             if args.tde_from is not None:
-                host_folder = out / args.tde_from / folder.parent.name / folder.name
-                hosts[folder] = checked_host(host_folder, settings)
-                digests[folder] = record_digest(host_folder / "result.json")
-                check_same_weights(folder, host_folder, digests[folder])
+                host = checked_host(out / args.tde_from / folder.parent.name / folder.name, settings)
+                check_same_weights(folder, host, host_weights_digest(host))
+                hosts[folder] = host
         except ValueError as err:
             parser.error(str(err))
     for cfg, value, seed, folder, overrides in runs:
@@ -410,7 +394,6 @@ def main(argv: Sequence[str]) -> int:
             value,
             commit=_COMMIT,
             settings=wanted[folder],
-            weights_digest=digests[folder],
         )
     # the tables cover every finished run under OUT, so several sweep calls can share one folder
     records = load_records(sorted(out.glob("*/*/seed*/result.json")))

@@ -64,8 +64,8 @@ class RunRecord:
     → validation minADE over all modes in metres, of the weights the run tested), ``settings``
     (what the run was made with, :func:`causaltraj.experiment.run_settings.run_settings`: a later
     sweep reuses the record only for the same settings; ``None`` in records from before they were
-    kept), ``weights_digest`` (SHA-256 of the ``result.json`` of the run in ``weights_from`` when
-    this record was made: a later call tells from it that the host run was made again since).
+    kept), ``weights_digest`` (SHA-256 of the tested checkpoint of the run in ``weights_from`` when
+    this record was made: a later call tells from it that those weights were replaced since).
     """
 
     name: str
@@ -141,14 +141,6 @@ class RunRecord:
             return cls.from_dict(data)
         except (TypeError, ValueError, AttributeError) as err:
             raise ValueError(f"{path}: not a run record: {err}") from err
-
-
-def record_digest(path: str | os.PathLike) -> str:
-    """SHA-256 (hex) of the record file at ``path``: a run made again writes a new record (its fit
-    time, its checkpoint's epoch), so the digest tells one making of a run from another."""
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def load_records(paths: Any) -> list[RunRecord]:

@@ -23,7 +23,7 @@ option are not settings and may change between calls:
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -129,6 +129,12 @@ def settings_difference(saved: Any, wanted: Any, where: str = "", saved_only: bo
     the other), unless ``saved_only``: then only the keys of ``saved`` are compared (e.g. a
     checkpoint's hyperparameters, which do not name an argument added to a class after it was
     trained). Lists and tuples compare alike."""
+    return next(settings_differences(saved, wanted, where, saved_only), None)
+
+
+def settings_differences(saved: Any, wanted: Any, where: str = "", saved_only: bool = False) -> Iterator[str]:
+    """Every setting where ``saved`` and ``wanted`` differ, in the order and form of
+    :func:`settings_difference` (lazily: that function stops at the first)."""
     if isinstance(saved, dict) and isinstance(wanted, dict):
         keys = sorted(saved, key=str) if saved_only else sorted(set(saved) | set(wanted), key=str)
         for key in keys:
@@ -136,20 +142,18 @@ def settings_difference(saved: Any, wanted: Any, where: str = "", saved_only: bo
             if not saved_only and (key not in saved or key not in wanted):
                 left = repr(saved[key]) if key in saved else "<unset>"
                 right = repr(wanted[key]) if key in wanted else "<unset>"
-                return f"{inner}: {left} vs {right}"
-            found = settings_difference(saved.get(key), wanted.get(key), inner, saved_only)
-            if found:
-                return found
-        return None
+                yield f"{inner}: {left} vs {right}"
+                continue
+            yield from settings_differences(saved.get(key), wanted.get(key), inner, saved_only)
+        return
     if isinstance(saved, (list, tuple)) and isinstance(wanted, (list, tuple)):
         if len(saved) == len(wanted) and not saved_only:
             for i, (a, b) in enumerate(zip(saved, wanted)):
-                found = settings_difference(a, b, f"{where}[{i}]")
-                if found:
-                    return found
-            return None
+                yield from settings_differences(a, b, f"{where}[{i}]")
+            return
         saved, wanted = list(saved), list(wanted)
-    return None if _as_value(saved) == _as_value(wanted) else f"{where}: {saved!r} vs {wanted!r}"
+    if _as_value(saved) != _as_value(wanted):
+        yield f"{where}: {saved!r} vs {wanted!r}"
 
 
 def _as_value(value: Any) -> Any:
@@ -220,7 +224,8 @@ def check_reusable(folder: str | os.PathLike, wanted: dict[str, Any]) -> None:
 
 
 def keep_settings(folder: str | os.PathLike, settings: dict[str, Any]) -> dict[str, Any] | None:
-    """Write ``folder/settings.json`` (atomically): the settings a run starts with, and return them.
+    """Write ``folder/settings.json`` (atomically): the settings a run starts with, and return the
+    folder's settings (these, or those of the file kept).
     An existing file is kept while the folder holds results or checkpoints (:func:`holds_results`) —
     they were made with it — and replaced otherwise (a start that failed). A folder that holds results
     or checkpoints but no settings (a run begun before settings were kept, now resumed) is not
@@ -232,7 +237,8 @@ def keep_settings(folder: str | os.PathLike, settings: dict[str, Any]) -> dict[s
 
     path = Path(folder) / SETTINGS_FILE
     if holds_results(folder):
-        return settings if path.is_file() else None
+        # the file's own values (a call may spell one value otherwise: 2e-3 for 0.002)
+        return read_json_object(path, "a run's settings") if path.is_file() else None
     Path(folder).mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(path, json.dumps(settings, indent=1, sort_keys=True).encode())
     return settings

@@ -34,6 +34,39 @@ _QUIET = ["--trainer.enable_progress_bar", "false"]
 _WRAPPER_STATE = ("model.reference_context", "model.tde_alpha_value", "model.counterfactual.running_history")
 
 
+def host_weights_digest(host: RunRecord) -> str | None:
+    """SHA-256 of the host run's tested checkpoint; ``None`` when this machine does not hold it (a
+    record restored without its weights)."""
+    if host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
+        return None
+    from causaltraj.io import file_sha256
+
+    return file_sha256(host.best_checkpoint)
+
+
+def check_same_weights(folder: Path, host: RunRecord, digest: str | None) -> None:
+    """A finished evaluation in ``folder`` is reused only for the weights it evaluated: a
+    ``ValueError`` naming both when its record evaluated another host run, or when the host's tested
+    checkpoint (``digest``, :func:`host_weights_digest`) is not the one it evaluated — the host was
+    trained again, and the record would report weights that no longer exist. Records from before the
+    digest was kept, and hosts restored without their checkpoint, are not checked."""
+    result = folder / "result.json"
+    if not result.is_file():
+        return
+    earlier = RunRecord.load(result)
+    if earlier.weights_from and host.folder and Path(earlier.weights_from).parts[-3:] != Path(host.folder).parts[-3:]:
+        raise ValueError(
+            f"--tde-from: {result} evaluated the weights of {earlier.weights_from}, not of the host run "
+            f"{host.folder}: remove it to evaluate this host"
+        )
+    if earlier.weights_digest is not None and digest is not None and earlier.weights_digest != digest:
+        raise ValueError(
+            f"--tde-from: the host run {host.folder} holds other weights than {result} evaluated (its "
+            f"tested checkpoint {host.best_checkpoint} changed: trained again): remove {result} to "
+            "evaluate the new weights"
+        )
+
+
 def host_state_for_wrapper(state: dict, what: str) -> dict:
     """A host task's state dict with its model keys moved under the wrapper's ``host``
     (``model.x`` → ``model.host.x``); the loss's and metrics' keys stay. Raises ``ValueError``
@@ -53,7 +86,6 @@ def tde_from_host(
     axis: str = "",
     commit: str | None = None,
     settings: dict[str, Any] | None = None,
-    weights_digest: str | None = None,
 ) -> RunRecord:
     """Evaluate ``config`` (a ``CausalWrapper`` with ``combine: tde``) on the weights of the
     finished ``host`` run; returns and stores the record as ``folder/result.json`` (returned as it
@@ -68,8 +100,13 @@ def tde_from_host(
     from causaltraj.io import METRIC_STATE_PREFIXES, load_state_dict_from
 
     result_file = folder / "result.json"
+    digest = host_weights_digest(host)
+    check_same_weights(folder, host, digest)
     if result_file.is_file():
         return RunRecord.load(result_file)
+    # an evaluation interrupted before its record: nothing of it is reused (the calibration runs
+    # again), so its checkpoint goes and the folder takes this call's settings
+    (folder / "checkpoints" / "tde.ckpt").unlink(missing_ok=True)
     if host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
         raise ValueError(
             f"host run {host.folder}: no tested checkpoint ({host.best_checkpoint!r}); a record restored "
@@ -131,7 +168,7 @@ def tde_from_host(
             tde_scores={f"{alpha:g}": float(score) for alpha, score in (task.tde_scores or {}).items()},
             params=sum(p.numel() for p in model.parameters()),
             settings=settings,
-            weights_digest=weights_digest,
+            weights_digest=digest,
         )
         record.metrics = test_metrics(tester, str(ckpt), drop_loss=False, verbose=True)
     finally:

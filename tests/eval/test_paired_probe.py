@@ -19,8 +19,8 @@ def _script():
     return module
 
 
-def _run(folder: Path, axis: str, seed: int, val: float, ade: float, stages: str | None) -> None:
-    settings = {"configs": [], "overrides": {"model.optimizer.lr": "0.002"}, "test_overrides": {}}
+def _run(folder: Path, axis: str, seed: int, val: float, ade: float, stages: str | None, lr: str = "0.002") -> None:
+    settings = {"configs": [], "overrides": {"model.optimizer.lr": lr}, "test_overrides": {}}
     if stages is not None:
         settings["overrides"]["model.model.stages"] = stages
     record = RunRecord(
@@ -50,9 +50,19 @@ def test_pairs_by_seed_and_names_what_differs(tmp_path):
     assert "paired over seeds [0, 1]" in text
     assert "model.model.stages: <unset> vs '1'" in text
     assert "| 0 | 1.300 | 1.200 | 1.000 | 1.050 | 30 (22) | 30 (22) |" in text
-    # val: −0.10 and −0.15 (mean −0.125, probe lower in 2 of 2); ADE: +0.05 and −0.10 (mean −0.025)
+    # val: −0.10 and −0.15 (mean −0.125, probe lower in 2 of 2); ADE: +0.05 and −0.10 (mean −0.025,
+    # −2.4 % of the base mean 1.05)
     assert "| probe − base | val | 2 | -0.125 | 0.035 |" in text
-    assert "| probe − base | ADE | 2 | -0.025 | 0.106 |" in text and "| 1 / 2 |" in text
+    assert "| probe − base | ADE | 2 | -0.025 | 0.106 | -2.4 % | 1 / 2 | 1 |" in text
+
+
+def test_names_every_setting_a_probe_changed(tmp_path):
+    base, probe = tmp_path / "table", tmp_path / "probe"
+    for seed in (0, 1):
+        _run(base, "", seed, 1.3, 1.0, None)
+        _run(probe, "1", seed, 1.2, 1.0, "1", lr="0.004")  # a second change the axis does not name
+    text = _script().report(base, probe, "native", ["ADE"])
+    assert "model.model.stages: <unset> vs '1'" in text and "model.optimizer.lr: '0.002' vs '0.004'" in text
 
 
 def test_refuses_what_it_cannot_pair(tmp_path):
@@ -67,3 +77,13 @@ def test_refuses_what_it_cannot_pair(tmp_path):
         script.report(base, probe, "native", ["ADE"], base_axis="0.1")
     with pytest.raises(SystemExit, match="no finished run"):
         script.report(base, probe, "native", ["ADE"], base_axis="0.5")
+    with pytest.raises(SystemExit, match="no runs of 'natve'"):
+        script.report(base, probe, "natve", ["ADE"])
+    _run(probe, "1", 0, 1.2, 1.0, "1")
+    with pytest.raises(
+        SystemExit, match=r"test metric 'WSADE' is not in every paired run's record \(they hold \['ADE'\]\)"
+    ):
+        script.report(base, probe, "native", ["WSADE"], base_axis="0.1")
+    # one paired seed: its row, and no paired statistics
+    text = script.report(base, probe, "native", ["ADE"], base_axis="0.1")
+    assert "| 0 | 1.300 | 1.200 |" in text and "one is not a comparison" in text and "probe − base" not in text

@@ -33,5 +33,10 @@ def test_counts_each_missing_run_at_its_configs_fit_time(tmp_path):
     left = _script().remaining_hours(tmp_path, {"a": 2})
     # x: seed 1 (1 h); y: seed 1 (2 h); z: seeds 0 and 1 (2 × 1.5 h)
     assert left == {"a": (4, pytest.approx(6.0))}
+    # only the values named: x alone
+    assert _script().remaining_hours(tmp_path, {"a": 2}, ["x"]) == {"a": (1, pytest.approx(1.0))}
+    # a run with nothing to fit (constant velocity, 0 s) is finished, not missing
+    _record(tmp_path, "cv", "x", 0, 0.0)
+    assert _script().remaining_hours(tmp_path, {"cv": 1}, ["x"]) == {"cv": (0, 0.0)}
     with pytest.raises(SystemExit, match="no finished run of 'a_causal'"):
         _script().remaining_hours(tmp_path, {"a_causal": 1})

@@ -150,7 +150,8 @@ def test_a_run_that_failed_before_its_first_checkpoint_starts_afresh(tmp_path):
     assert json.loads((tmp_path / SETTINGS_FILE).read_text()) == {"overrides": {"lr": "0.1"}}
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"x")
-    keep_settings(tmp_path, {"overrides": {"lr": "0.7"}})  # kept: the checkpoint was made with 0.1
+    # kept: the checkpoint was made with 0.1, and that is what the folder's record will hold
+    assert keep_settings(tmp_path, {"overrides": {"lr": "0.7"}}) == {"overrides": {"lr": "0.1"}}
     with pytest.raises(ValueError, match="overrides.lr: '0.1' vs '0.7'"):
         check_reusable(tmp_path, {"overrides": {"lr": "0.7"}})
 

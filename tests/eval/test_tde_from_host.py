@@ -50,16 +50,22 @@ def test_sweep_tde_from_reuses_the_host_weights(tmp_path, capsys):
     assert got["tde_alpha"] == min(scores, key=lambda a: (scores[a], a))
     assert (out / "gru_causal" / "all" / "seed0" / "checkpoints" / "tde.ckpt").is_file()
     assert "| gru_causal − gru | minADE_5 | 2 |" in (out / "summary.md").read_text()  # paired as any X / X_causal
-    # the evaluation is reused while its host is the run it evaluated; once the host is made again
-    # (its record replaced), reusing it would report weights that no longer exist: refused by name
+    # the evaluation is reused while its host holds the weights it evaluated: a host record made
+    # again from the same checkpoint (resumed, tested again) is fine; other weights are refused
     host_record = out / "gru" / "all" / "seed0" / "result.json"
-    assert got["weights_digest"] == hashlib.sha256(host_record.read_bytes()).hexdigest()
-    assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru") == 0
+    best = Path(json.loads(host_record.read_text())["best_checkpoint"])
+    assert got["weights_digest"] == hashlib.sha256(best.read_bytes()).hexdigest()
     host_record.unlink()
     assert _sweep(out, "gru.yaml") == 0
+    assert json.loads(host_record.read_text())["best_checkpoint"] == str(best)
+    assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru") == 0
+    ckpt = torch.load(best, weights_only=True)
+    key = next(k for k in ckpt["state_dict"] if k.startswith("model."))
+    ckpt["state_dict"][key] = ckpt["state_dict"][key] + 1.0
+    torch.save(ckpt, best)
     with pytest.raises(SystemExit):
         _sweep(out, "gru_causal.yaml", "--tde-from", "gru")
-    assert "was made again" in capsys.readouterr().err
+    assert "holds other weights than" in capsys.readouterr().err
     # α fixed at 0: the wrapper is its host, so every test metric equals the host run's
     zero = tmp_path / "zero"
     assert _sweep(zero, "gru.yaml") == 0
@@ -104,3 +110,21 @@ def test_a_host_record_without_its_weights_says_how_to_train_it_again(tmp_path):
     with pytest.raises(ValueError, match=r"no tested checkpoint .*remove .*seed0/result\.json"):
         tde_from_host(str(CONFIGS / "gru_causal.yaml"), 0, tmp_path / "gru_causal" / "all" / "seed0", [], [], host)
     assert not (tmp_path / "gru_causal").exists()  # nothing written for a run that cannot be made
+
+
+def test_a_finished_evaluation_of_another_host_run_is_refused(tmp_path):
+    from causaltraj.experiment.record import RunRecord
+    from causaltraj.experiment.tde_from_host import check_same_weights
+
+    folder = tmp_path / "gru_causal" / "all" / "seed0"
+    folder.mkdir(parents=True)
+    RunRecord("gru_causal", "gru_causal.yaml", 0, weights_from="/old/sweep/gru/all/seed0", weights_digest="ab").save(
+        folder / "result.json"
+    )
+    same = RunRecord("gru", "gru.yaml", 0, folder="/new/place/gru/all/seed0")
+    check_same_weights(folder, same, "ab")  # the same run, moved: reused
+    check_same_weights(folder, same, None)  # its checkpoint not on this machine: not checked
+    with pytest.raises(ValueError, match="holds other weights"):
+        check_same_weights(folder, same, "cd")
+    with pytest.raises(ValueError, match="evaluated the weights of /old/sweep/gru/all/seed0"):
+        check_same_weights(folder, RunRecord("gru", "gru.yaml", 1, folder="/new/place/gru/all/seed1"), "ab")
