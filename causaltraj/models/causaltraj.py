@@ -58,6 +58,7 @@ class CausalTraj(CausalWrapper):
     input_scale: multiplies positions and velocities before the temporal encoder (see CausalTrajHost).
     output_scale: metres per unit of the decoder's outputs (see CausalTrajHost).
     dropout: of the attention blocks' residual updates and the composite tokens, in training (see CausalTrajHost).
+    composite_residual: composite tokens Q + MLP([Q, G]) (see CausalTrajHost; off: the paper's MLP([Q, G])).
     stage: ``joint``, ``backdoor`` (step 1) or ``causal`` (step 2), see CausalWrapper.
     intention_weight: λ_int.
     backdoor_loss: ``norm`` (the paper's E‖ε − ε_θ‖) or ``squared``, see DiffusionBackdoor.
@@ -93,6 +94,7 @@ class CausalTraj(CausalWrapper):
         input_scale: float = 0.1,
         output_scale: float = 10.0,
         dropout: float = 0.0,
+        composite_residual: bool = False,
     ) -> None:
         if variant not in ("A", "B", "C", "D", "E"):
             raise ValueError(f"variant must be one of A-E, got {variant!r}")
@@ -115,6 +117,7 @@ class CausalTraj(CausalWrapper):
             input_scale=input_scale,
             output_scale=output_scale,
             dropout=dropout,
+            composite_residual=composite_residual,
         )
         causal = variant != "D"
         backdoor = (

@@ -56,6 +56,10 @@ class CausalTrajHost(nn.Module):
         update (multi-view attention, progressive fusion, the spatial encoder's graph attention) and
         of the composite tokens Ỹ before the decoder; 0 (default) draws no mask at all. In the
         wrapped model the factual and counterfactual passes draw independent masks.
+    composite_residual: the composite tokens are Q + MLP([Q, G]) instead of MLP([Q, G]), so the
+        progressive fusion's mode tokens (and through them the target's encoding) reach the decoder
+        past the ReLU bottleneck, as the GRU baseline's context does (off by default: the paper's
+        composition, bit for bit).
     """
 
     def __init__(
@@ -80,6 +84,7 @@ class CausalTrajHost(nn.Module):
         input_scale: float = 0.1,
         output_scale: float = 10.0,
         dropout: float = 0.0,
+        composite_residual: bool = False,
     ) -> None:
         super().__init__()
         if bev_counterfactual not in ("redraw", "mask", "none"):
@@ -99,6 +104,7 @@ class CausalTrajHost(nn.Module):
         self.progressive = CrossModalProgressiveFusion(dim, num_modes, progressive_stages, num_heads, dropout=dropout)
         self.dual_scale = DualScaleFusion(dim) if dual_scale else None
         self.composite = nn.Sequential(nn.Linear(2 * dim if dual_scale else dim, dim), nn.ReLU(), nn.Linear(dim, dim))
+        self.composite_residual = composite_residual
         self.decoder = CausalDecoder(
             dim,
             future_steps,
@@ -197,7 +203,10 @@ class CausalTrajHost(nn.Module):
         if self.dual_scale is not None:
             g = self.dual_scale(x_attn, tokens.neighbours, tokens.neighbour_mask)
             parts.append(g.unsqueeze(1).expand_as(q))
-        return self.context_dropout(self.composite(torch.cat(parts, -1))), endpoints
+        composite = self.composite(torch.cat(parts, -1))
+        if self.composite_residual:
+            composite = q + composite
+        return self.context_dropout(composite), endpoints
 
     def decode_hidden(self, context: Tensor, batch: SceneBatch, copies: int = 1) -> Tensor:
         """The causal decoder's per-step GRU states, ``B × K × T_f × D`` (no noise is drawn)."""

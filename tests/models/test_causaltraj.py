@@ -279,3 +279,18 @@ def test_dropout_acts_in_training_only_and_leaves_the_weights_as_they_are(synthe
         assert torch.equal(again, plain(synthetic_batch).trajectories)
     with pytest.raises(ValueError, match=r"dropout must be in \[0, 1\), got 1.0"):
         small(dropout=1.0)
+
+
+def test_a_residual_composition_adds_the_mode_tokens_and_nothing_else(synthetic_batch):
+    plain, residual = small(variant="D"), small(variant="D", composite_residual=True)
+    # no parameter of its own: the same weights (one checkpoint serves both) ...
+    assert all(torch.equal(a, b) for a, b in zip(plain.state_dict().values(), residual.state_dict().values()))
+    # ... and its composite tokens are the plain ones plus the progressive fusion's mode tokens Q
+    plain.eval(), residual.eval()
+    seen = []
+    plain.host.progressive.register_forward_hook(lambda _m, _i, out: seen.append(out[0]))
+    with torch.no_grad():
+        tokens = plain.host.encode(synthetic_batch)
+        composite = plain.host.fuse(tokens)
+        assert torch.allclose(residual.host.fuse(tokens), composite + seen[0], atol=1e-6)
+        assert not torch.allclose(residual(synthetic_batch).trajectories, plain(synthetic_batch).trajectories)
