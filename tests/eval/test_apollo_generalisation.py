@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from causaltraj.data.batch import collate_samples
 from causaltraj.experiment.factory import build
 from causaltraj.experiment.record import RunRecord
 from tests.data.apolloscape_fixture import EXPECTED, write_sequence
+from tests.module_from_file import load_script
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs" / "apolloscape"
@@ -23,12 +23,7 @@ SPLIT = ["--data.val_files", "[val.txt]", "--data.test_files", "[test.txt]", "--
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location(
-        "apollo_generalisation", REPO / "scripts" / "apollo_generalisation.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("apollo_generalisation")
 
 
 def _root(tmp_path: Path) -> Path:

@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 
 from causaltraj.experiment.record import RunRecord
-
-REPO = Path(__file__).resolve().parents[2]
+from tests.module_from_file import load_script
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("remaining_budget", REPO / "scripts" / "remaining_budget.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("remaining_budget")
 
 
 def _record(out: Path, config: str, value: str, seed: int, fit: float, weights_from: str | None = None) -> None:
