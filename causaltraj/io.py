@@ -84,6 +84,7 @@ from causaltraj.io_files import (  # noqa: F401, E402 - re-exported: the file he
     atomic_write_bytes,
     checked_read,
     load_checked,
+    read_json_object,
     save_checked,
 )
 

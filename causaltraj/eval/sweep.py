@@ -376,7 +376,8 @@ def main(argv: Sequence[str]) -> int:
             check_reusable(folder, settings)
             if args.tde_from is not None:
                 host = checked_host(out / args.tde_from / folder.parent.name / folder.name, settings)
-                check_same_weights(folder, host, host_weights_digest(host))
+                if (folder / "result.json").is_file():  # hash the host's weights only for a record to reuse
+                    check_same_weights(folder, host, host_weights_digest(host))
                 hosts[folder] = host
         except ValueError as err:
             parser.error(str(err))

@@ -100,13 +100,13 @@ def tde_from_host(
     from causaltraj.io import METRIC_STATE_PREFIXES, load_state_dict_from
 
     result_file = folder / "result.json"
-    digest = host_weights_digest(host)
-    check_same_weights(folder, host, digest)
     if result_file.is_file():
+        check_same_weights(folder, host, host_weights_digest(host))
         return RunRecord.load(result_file)
     # an evaluation interrupted before its record: nothing of it is reused (the calibration runs
     # again), so its checkpoint goes and the folder takes this call's settings
-    (folder / "checkpoints" / "tde.ckpt").unlink(missing_ok=True)
+    for leftover in ("tde.ckpt", "tde.ckpt.sha256"):
+        (folder / "checkpoints" / leftover).unlink(missing_ok=True)
     if host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
         raise ValueError(
             f"host run {host.folder}: no tested checkpoint ({host.best_checkpoint!r}); a record restored "
@@ -114,6 +114,7 @@ def tde_from_host(
             "to train the host again"
         )
     folder.mkdir(parents=True, exist_ok=True)
+    digest = host_weights_digest(host)
     # tools (causaltraj curves) tell this folder from a training run's before its record exists
     atomic_write_bytes(folder / WEIGHTS_FROM_FILE, f"{host.folder}\n".encode())
     if settings is not None:
