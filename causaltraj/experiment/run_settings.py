@@ -176,20 +176,32 @@ def _as_value(value: Any) -> Any:
 
 def saved_settings(folder: str | os.PathLike) -> tuple[dict[str, Any] | None, Path | None]:
     """The settings a run folder was started (or finished) with, and the file they came from: its
-    ``settings.json``, else its record's ``settings`` (a record restored without the folder's other
-    files); ``(None, None)`` for a new folder or a run from before settings were kept (it cannot be
-    checked). A damaged file is a ``ValueError`` naming it."""
+    ``settings.json``, else the ``settings`` of its records — a sweep's ``result.json`` or a
+    protocol's ``results/*.json`` — (records restored without the folder's other files);
+    ``(None, None)`` for a new folder or a run from before settings were kept (it cannot be
+    checked). A damaged file is a ``ValueError`` naming it, and so are a protocol folder's records
+    that disagree on their settings (one run's conditions share one set)."""
     from causaltraj.experiment.record import RunRecord
 
-    started = Path(folder) / SETTINGS_FILE
+    folder = Path(folder)
+    started = folder / SETTINGS_FILE
     if started.is_file():
         return read_json_object(started, "a run's settings"), started
-    result = Path(folder) / "result.json"
-    if result.is_file():
-        settings = RunRecord.load(result).settings
-        if settings is not None:
-            return settings, result
-    return None, None
+    found: tuple[dict[str, Any], Path] | None = None
+    for record in [folder / "result.json", *sorted(folder.glob("results/*.json"))]:
+        if not record.is_file():
+            continue
+        settings = RunRecord.load(record).settings
+        if settings is None:
+            continue
+        if found is None:
+            found = settings, record
+        elif differs := settings_difference(found[0], settings):
+            raise ValueError(
+                f"{record}: its settings differ from {found[1].name}'s ({differs}); the records of one "
+                "run folder are made with one set of settings"
+            )
+    return found if found is not None else (None, None)
 
 
 def holds_results(folder: str | os.PathLike) -> bool:

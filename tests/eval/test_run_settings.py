@@ -186,3 +186,22 @@ def test_a_resumed_run_from_before_settings_were_kept_is_not_stamped(tmp_path):
     fresh = tmp_path / "fresh"
     assert keep_settings(fresh, wanted) == wanted
     assert json.loads((fresh / SETTINGS_FILE).read_text()) == wanted
+
+
+def test_a_protocol_folder_restored_without_its_settings_file_is_checked_by_its_records(tmp_path):
+    # a protocol run keeps one record per test condition under results/; restored from records
+    # (no settings.json), those records' settings are what the folder is held to
+    wanted = {"configs": [], "overrides": {"lr": "0.1"}, "seed": 0}
+    results = tmp_path / "results"
+    results.mkdir()
+    for key in ("clean", "noise=0.5"):
+        RunRecord("gru", "gru.yaml", 0, metrics={"ade": 1.0}, settings=wanted).save(results / f"{key}.json")
+    assert saved_settings(tmp_path) == (wanted, results / "clean.json")
+    check_reusable(tmp_path, {**wanted, "overrides": {"lr": "1e-1"}})  # one value, another spelling
+    with pytest.raises(ValueError, match=r"clean\.json.*overrides\.lr: '0\.1' vs '0\.7'"):
+        check_reusable(tmp_path, {**wanted, "overrides": {"lr": "0.7"}})
+    # two conditions of one run that disagree are a damaged folder, named
+    other = {**wanted, "seed": 1}
+    RunRecord("gru", "gru.yaml", 1, metrics={"ade": 1.0}, settings=other).save(results / "zero.json")
+    with pytest.raises(ValueError, match=r"zero\.json: its settings differ from clean\.json's \(seed: 0 vs 1\)"):
+        saved_settings(tmp_path)
