@@ -367,6 +367,7 @@ def main(argv: Sequence[str]) -> int:
     # for hours and then stops at a run that was made with other settings
     wanted: dict[Path, dict[str, Any]] = {}
     hosts: dict[Path, RunRecord] = {}
+    without_weights: list[str] = []  # hosts whose record was restored without its checkpoint
     for cfg, _, _, folder, overrides in runs:
         try:
             settings = run_settings([cfg], overrides, test_overrides)
@@ -375,12 +376,22 @@ def main(argv: Sequence[str]) -> int:
             wanted[folder] = settings
             check_reusable(folder, settings)
             if args.tde_from is not None:
-                host = checked_host(out / args.tde_from / folder.parent.name / folder.name, settings)
+                host_folder = out / args.tde_from / folder.parent.name / folder.name
+                host = checked_host(host_folder, settings)
                 if (folder / "result.json").is_file():  # hash the host's weights only for a record to reuse
                     check_same_weights(folder, host, host_weights_digest(host))
+                elif host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
+                    without_weights.append(str(host_folder / "result.json"))
                 hosts[folder] = host
         except ValueError as err:
             parser.error(str(err))
+    if without_weights:  # named all at once, before any evaluation starts
+        parser.error(
+            f"--tde-from {args.tde_from}: {len(without_weights)} host run(s) hold a record but not its tested "
+            "checkpoint (restored without its weights, scripts/records.sh restore), so they cannot be evaluated: "
+            f"{', '.join(without_weights)}. Remove those result.json files to train the hosts again, or leave "
+            "their axis values out of --axis"
+        )
     for cfg, value, seed, folder, overrides in runs:
         if args.tde_from is None:
             run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value, settings=wanted[folder])

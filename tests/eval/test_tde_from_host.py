@@ -128,3 +128,20 @@ def test_a_finished_evaluation_of_another_host_run_is_refused(tmp_path):
         check_same_weights(folder, same, "cd")
     with pytest.raises(ValueError, match="evaluated the weights of /old/sweep/gru/all/seed0"):
         check_same_weights(folder, RunRecord("gru", "gru.yaml", 1, folder="/new/place/gru/all/seed1"), "ab")
+
+
+def test_a_sweep_names_every_host_without_weights_before_it_evaluates_any(tmp_path, capsys):
+    # a host record restored without its checkpoint cannot be evaluated: the sweep says so for
+    # every such host before the first evaluation, instead of stopping at the first one mid-way
+    out = tmp_path / "sweep"
+    assert _sweep(out, "gru.yaml", seeds=("0", "1", "2")) == 0
+    for seed in ("0", "2"):
+        for ckpt in (out / "gru" / "all" / f"seed{seed}" / "checkpoints").glob("*.ckpt"):
+            ckpt.unlink()
+    with pytest.raises(SystemExit):
+        _sweep(out, "gru_causal.yaml", "--tde-from", "gru", seeds=("0", "1", "2"))
+    err = capsys.readouterr().err
+    assert "2 host run(s) hold a record but not its tested checkpoint" in err
+    assert "gru/all/seed0/result.json" in err and "gru/all/seed2/result.json" in err and "seed1" not in err
+    assert not (out / "gru_causal").exists()  # nothing was evaluated, not even seed 1
+    assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru", seeds=("1",)) == 0  # the host with weights
