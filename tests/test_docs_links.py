@@ -49,7 +49,7 @@ def test_anchor_rule_matches_github():
 def test_every_relative_link_resolves():
     dead = []
     for page in PAGES:
-        for number, line in enumerate(_prose(page.read_text(encoding="utf-8")), 1):
+        for line in _prose(page.read_text(encoding="utf-8")):
             for target in LINK.findall(line):
                 if re.match(r"[a-z]+:", target):  # http(s), mailto: not checked offline
                     continue
