@@ -1,5 +1,6 @@
 """NGSIM readers and the highway sample builder on the generated official-layout fixture, and the
-readers on the real Peachtree rows and the I-80 parquet of the shared data folder (``CAUSALTRAJ_SHARED_DATA``; skipped when absent)."""
+readers on the real Peachtree rows and the I-80 parquet of the shared data folder
+(``CAUSALTRAJ_SHARED_DATA``; skipped when absent)."""
 
 from __future__ import annotations
 
