@@ -4,8 +4,9 @@ For each ``CONFIG=SEEDS`` of the plan (e.g. ``gru=5``: seeds 0-4), every axis va
 sweep folder (or of ``--values``) that has no finished record ``OUT/<config>/<value>/seed<k>/result.json`` counts the
 mean ``fit_seconds`` of that config's finished runs of the same value (of all its values where that
 one has none yet). Evaluations on another run's weights (``--tde-from``) cost seconds and are not
-counted. The estimate assumes one run per core, at the load the finished runs had; a run that was
-resumed records only its last process's fit time, so the estimate errs low where runs were resumed.
+counted. The estimate assumes one run per core, at the load the finished runs had. A resumed run's
+record holds the fit time of every process up to its last checkpoint (the task keeps it in the
+checkpoints), without the part of an epoch an interruption lost, so it errs slightly low there.
 
     python scripts/remaining_budget.py records/zoo/ethucy gru=5 cslstm=5 causaltraj_host=3 causaltraj=3
 """
