@@ -5,6 +5,7 @@ dead link behind."""
 from __future__ import annotations
 
 import re
+from functools import cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +25,8 @@ def _prose(text: str) -> list[str]:
     return lines
 
 
-def anchors(page: Path) -> set[str]:
+@cache  # a page is read once however many links name it
+def anchors(page: Path) -> frozenset[str]:
     """GitHub's anchors of ``page``'s headings: lower case, punctuation dropped, spaces as hyphens,
     a repeated heading numbered ``-1``, ``-2``, …"""
     seen: dict[str, int] = {}
@@ -37,7 +39,7 @@ def anchors(page: Path) -> set[str]:
         n = seen.get(slug, 0)
         seen[slug] = n + 1
         out.add(slug if n == 0 else f"{slug}-{n}")
-    return out
+    return frozenset(out)
 
 
 def test_anchor_rule_matches_github():

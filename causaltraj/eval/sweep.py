@@ -55,7 +55,7 @@ from causaltraj.experiment.factory import absolute_overrides, build
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
 from causaltraj.experiment.record import RunRecord, code_commit, load_records
 from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings, settings_difference
-from causaltraj.experiment.tde_from_host import check_same_weights, host_weights_digest, tde_from_host
+from causaltraj.experiment.tde_from_host import check_same_weights, holds_weights, host_weights_digest, tde_from_host
 from causaltraj.tool_args import ToolParser
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -380,7 +380,7 @@ def main(argv: Sequence[str]) -> int:
                 host = checked_host(host_folder, settings)
                 if (folder / "result.json").is_file():  # hash the host's weights only for a record to reuse
                     check_same_weights(folder, host, host_weights_digest(host))
-                elif host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
+                elif not holds_weights(host):
                     without_weights.append(str(host_folder / "result.json"))
                 hosts[folder] = host
         except ValueError as err:

@@ -34,10 +34,16 @@ _QUIET = ["--trainer.enable_progress_bar", "false"]
 _WRAPPER_STATE = ("model.reference_context", "model.tde_alpha_value", "model.counterfactual.running_history")
 
 
+def holds_weights(host: RunRecord) -> bool:
+    """Whether this machine holds the host run's tested checkpoint (not so for a record restored
+    without its weights, ``scripts/records.sh restore``)."""
+    return host.best_checkpoint is not None and Path(host.best_checkpoint).is_file()
+
+
 def host_weights_digest(host: RunRecord) -> str | None:
-    """SHA-256 of the host run's tested checkpoint; ``None`` when this machine does not hold it (a
-    record restored without its weights)."""
-    if host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
+    """SHA-256 of the host run's tested checkpoint; ``None`` when this machine does not hold it
+    (:func:`holds_weights`)."""
+    if not holds_weights(host):
         return None
     from causaltraj.io import file_sha256
 
@@ -107,7 +113,7 @@ def tde_from_host(
     # again), so its checkpoint goes and the folder takes this call's settings
     for leftover in ("tde.ckpt", "tde.ckpt.sha256"):
         (folder / "checkpoints" / leftover).unlink(missing_ok=True)
-    if host.best_checkpoint is None or not Path(host.best_checkpoint).is_file():
+    if not holds_weights(host):
         raise ValueError(
             f"host run {host.folder}: no tested checkpoint ({host.best_checkpoint!r}); a record restored "
             f"without its weights (scripts/records.sh restore): remove {Path(host.folder) / 'result.json'} "
