@@ -36,6 +36,9 @@ class GRUPredictor(nn.Module):
     input_scale: multiplies positions/velocities before the encoders (metres are large numbers).
     """
 
+    #: the modules that score the modes (what :func:`causaltraj.tasks.refit_mode_scores` refits)
+    mode_score_heads: tuple[str, ...] = ("mode_score",)
+
     def __init__(
         self,
         future_steps: int = 12,

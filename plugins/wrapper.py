@@ -170,6 +170,11 @@ class CausalWrapper(nn.Module):
         self.tde_alpha_value.fill_(float(value))
 
     @property
+    def mode_score_heads(self) -> list[str]:
+        """The host's mode-score modules (its ``mode_score_heads``), as paths from the wrapper."""
+        return [f"host.{name}" for name in getattr(self.host, "mode_score_heads", ())]
+
+    @property
     def num_modes(self) -> int:
         return self.host.num_modes
 

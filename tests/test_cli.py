@@ -89,7 +89,12 @@ def test_configs_exist():
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.relative_to(p.parents[1]).as_posix())
 def test_every_config_runs_fast_dev_run(config, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config, tmp_path)]) == 0
+    # a mode-score refit config is refused by fit (it refits a trained host: tests/eval/
+    # test_rescore_from_host.py runs that); without its refit it trains as its host
+    refits = "mode_score_refit_epochs" in config.read_text()
+    refit = ["--model.init_args.mode_score_refit_epochs", "0"] if refits else []
+    fit = ["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *refit]
+    assert main([*fit, *shrink(config, tmp_path)]) == 0
     assert main(["test", "--config", str(config), "--trainer.fast_dev_run", "true", *shrink(config, tmp_path)]) == 0
 
 

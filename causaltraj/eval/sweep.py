@@ -32,6 +32,10 @@ paired differences), both written atomically.
 tde`` around BASE's model, which trains exactly as BASE does, so each run loads the finished BASE
 run of the same axis value and seed (in the same ``--out``), calibrates α on validation and tests
 (:mod:`causaltraj.experiment.tde_from_host`); its record names the run whose weights it used.
+``--rescore-from BASE`` likewise does not train: each config is BASE's model with a mode-score refit
+in its task (``mode_score_refit_epochs``), and each run refits the finished BASE run's mode-score
+head on its frozen weights, keeping the epoch of lowest validation minADE_1, and tests
+(:mod:`causaltraj.experiment.rescore_from_host`).
 Paired differences compare two configs run by run — the same seed and axis value — which removes
 the spread that seeds and scenes share (``X`` against ``X_causal`` automatically, other pairs with
 ``--pairs BASE:OTHER``): mean and standard deviation of ``OTHER − BASE``, how many pairs ``OTHER``
@@ -52,10 +56,12 @@ from typing import Any
 
 from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
+from causaltraj.experiment.host_weights import check_same_weights, holds_weights, host_weights_digest
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
 from causaltraj.experiment.record import RunRecord, code_commit, load_records
+from causaltraj.experiment.rescore_from_host import rescore_from_host
 from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings, settings_difference
-from causaltraj.experiment.tde_from_host import check_same_weights, holds_weights, host_weights_digest, tde_from_host
+from causaltraj.experiment.tde_from_host import tde_from_host
 from causaltraj.tool_args import ToolParser
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -121,17 +127,16 @@ def run_one(
 _TRAINING_KEYS = ("model.optimizer.", "model.lr_scheduler.", "data.", "seed_everything", "trainer.")
 
 
-def checked_host(folder: Path, settings: dict[str, Any]) -> RunRecord:
-    """The finished host run in ``folder`` that a ``--tde-from`` run with ``settings`` evaluates:
+def checked_host(folder: Path, settings: dict[str, Any], flag: str = "--tde-from") -> RunRecord:
+    """The finished host run in ``folder`` that a ``--tde-from`` (or ``--rescore-from``, ``flag``)
+    run with ``settings`` evaluates:
     its record, after checking that it was trained with the same overrides (its config is the
     host's own, so only the overrides are compared, and the call may add the wrapper's options but
     no training or data setting; a record from before settings were kept is not checked). Raises
     ``ValueError`` naming the folder when it has no record or other overrides."""
     record_file = folder / "result.json"
     if not record_file.is_file():
-        raise ValueError(
-            f"--tde-from: no finished host run {record_file}; run the host's sweep into the same --out first"
-        )
+        raise ValueError(f"{flag}: no finished host run {record_file}; run the host's sweep into the same --out first")
     host = RunRecord.load(record_file)
     if host.settings is not None:
         for part in ("overrides", "test_overrides"):
@@ -144,7 +149,7 @@ def checked_host(folder: Path, settings: dict[str, Any]) -> RunRecord:
                 differs = f"{part}.{added[0]}: <unset> vs {given[added[0]]!r}"
             if differs:
                 raise ValueError(
-                    f"--tde-from: the host run {folder} was trained with other settings than this call gives "
+                    f"{flag}: the host run {folder} was trained with other settings than this call gives "
                     f"({differs}, host vs this call): its weights are not the ones these settings train"
                 )
     return host
@@ -343,8 +348,19 @@ def main(argv: Sequence[str]) -> int:
         "same axis value and seed, with α calibrated on validation, instead of training them "
         "(a TDE wrapper trains exactly as its host)",
     )
+    parser.add_argument(
+        "--rescore-from",
+        default=None,
+        metavar="BASE",
+        help="refit the mode scores of the finished BASE runs' weights in OUT (same axis value and seed) as "
+        "the configs ask (mode_score_refit_epochs), everything else frozen, instead of training them",
+    )
     parser.add_argument("--out", default="runs/sweep")
     args = parser.parse_args(argv)
+    if args.tde_from is not None and args.rescore_from is not None:
+        parser.error("--tde-from and --rescore-from: one post-hoc step per call")
+    base = args.tde_from if args.tde_from is not None else args.rescore_from
+    flag = "--tde-from" if args.tde_from is not None else "--rescore-from"
     pairs: list[tuple[str, str]] = args.pairs
     axis_name, values = None, [""]
     if args.axis:
@@ -375,11 +391,11 @@ def main(argv: Sequence[str]) -> int:
                 parser.error(f"two runs of this call would share the folder {folder} (configs with one name?)")
             wanted[folder] = settings
             check_reusable(folder, settings)
-            if args.tde_from is not None:
-                host_folder = out / args.tde_from / folder.parent.name / folder.name
-                host = checked_host(host_folder, settings)
+            if base is not None:
+                host_folder = out / base / folder.parent.name / folder.name
+                host = checked_host(host_folder, settings, flag)
                 if (folder / "result.json").is_file():  # hash the host's weights only for a record to reuse
-                    check_same_weights(folder, host, host_weights_digest(host))
+                    check_same_weights(folder, host, host_weights_digest(host), flag)
                 elif not holds_weights(host):
                     without_weights.append(str(host_folder / "result.json"))
                 hosts[folder] = host
@@ -387,16 +403,16 @@ def main(argv: Sequence[str]) -> int:
             parser.error(str(err))
     if without_weights:  # named all at once, before any evaluation starts
         parser.error(
-            f"--tde-from {args.tde_from}: {len(without_weights)} host run(s) hold a record but not its tested "
+            f"{flag} {base}: {len(without_weights)} host run(s) hold a record but not its tested "
             "checkpoint (restored without its weights, scripts/records.sh restore), so they cannot be evaluated: "
             f"{', '.join(without_weights)}. Remove those result.json files to train the hosts again, or leave "
             "their axis values out of --axis"
         )
     for cfg, value, seed, folder, overrides in runs:
-        if args.tde_from is None:
+        if base is None:
             run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value, settings=wanted[folder])
             continue
-        tde_from_host(
+        (tde_from_host if args.tde_from is not None else rescore_from_host)(
             cfg,
             seed,
             folder,

@@ -18,7 +18,8 @@ Per config:
 * ``fit min / run``: mean wall-clock minutes of one fit (over all processes of a resumed run, see
   :class:`causaltraj.tasks.TrajectoryTask`); ``–`` for runs that reused another run's weights;
 * ``weights from``: the config whose trained runs a row reuses (a TDE wrapper evaluated on its
-  host's weights, ``causaltraj sweep --tde-from``), with the mean α its calibration chose.
+  host's weights, ``causaltraj sweep --tde-from``), with the mean α its calibration chose; or a
+  mode-score refit on the host's weights (``--rescore-from``), with the mean refit epoch kept.
 
 Then the paired differences of ``X_causal − X`` (and any ``--pairs BASE:OTHER``) over runs with the same seed
 and axis value, with the sign test (:func:`causaltraj.eval.sweep.paired_differences`).
@@ -104,7 +105,9 @@ def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str], pairs: Seque
         if reused:
             host = sorted({Path(r.weights_from).parents[1].name for r in reused if r.weights_from})
             alphas = [r.tde_alpha for r in reused if r.tde_alpha is not None]
+            refits = [r.rescore_epoch for r in reused if r.rescore_epoch is not None]
             source = "/".join(host) + (f" (α = {statistics.mean(alphas):.2f})" if alphas else "")
+            source += f" (refit epoch {statistics.mean(refits):.1f})" if refits else ""
         rows.append(
             [
                 name,

@@ -65,7 +65,10 @@ class RunRecord:
     (what the run was made with, :func:`causaltraj.experiment.run_settings.run_settings`: a later
     sweep reuses the record only for the same settings; ``None`` in records from before they were
     kept), ``weights_digest`` (SHA-256 of the tested checkpoint of the run in ``weights_from`` when
-    this record was made: a later call tells from it that those weights were replaced since).
+    this record was made: a later call tells from it that those weights were replaced since),
+    ``rescore_epoch`` and ``rescore_scores`` (a mode-score refit on a host's weights, ``causaltraj
+    sweep --rescore-from``: the refit epoch kept, 0 = the host's head, and the validation minADE_1
+    in m after each refit epoch, index 0 before the first).
     """
 
     name: str
@@ -94,6 +97,8 @@ class RunRecord:
     tde_scores: dict[str, float] | None = None
     settings: dict[str, Any] | None = None
     weights_digest: str | None = None
+    rescore_epoch: int | None = None
+    rescore_scores: list[float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values (every field)."""
@@ -114,6 +119,11 @@ class RunRecord:
         values["metrics"] = {k: float(v) for k, v in (values.get("metrics") or {}).items()}
         if values.get("settings") is not None and not isinstance(values["settings"], dict):
             raise ValueError(f"field 'settings': expected an object, got {type(values['settings']).__name__}")
+        curve = values.get("rescore_scores")
+        if curve is not None:
+            if not isinstance(curve, list):
+                raise ValueError(f"field 'rescore_scores': expected a list of numbers, got {type(curve).__name__}")
+            values["rescore_scores"] = [float(v) for v in curve]
         if values.get("tde_scores") is not None:
             values["tde_scores"] = {str(k): float(v) for k, v in values["tde_scores"].items()}
         return cls(**values)

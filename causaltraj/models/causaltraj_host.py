@@ -119,6 +119,12 @@ class CausalTrajHost(nn.Module):
         """X^h alone (``B × D``): the counterfactual pass re-encodes only the target."""
         return self.temporal.encode_target(batch.target_history, batch.target_history_mask)
 
+    @property
+    def mode_score_heads(self) -> list[str]:
+        """The decoder's score MLP and, when modes are scored from their trajectories, its
+        trajectory embedding (what :func:`causaltraj.tasks.refit_mode_scores` refits)."""
+        return ["decoder.score"] + (["decoder.trajectory_embed"] if self.decoder.trajectory_embed is not None else [])
+
     def map_encoder_modules(self) -> list[nn.Module]:
         """The spatial encoder (frozen with the backdoor in step 2 of the two-step schedule)."""
         return [] if self.spatial is None else [self.spatial]

@@ -77,6 +77,10 @@ class TrajectoryTask(pl.LightningModule):
         the α saved in it belong together; logged as ``val/tde_alpha``. Under DDP rank 0's choice
         (on its shard) is broadcast. ``False``: α stays as constructed.
     tde_alphas: the candidates.
+    mode_score_refit_epochs, mode_score_refit_lr: > 0 marks a config whose mode-score head is refit
+        on a trained host's frozen weights (:mod:`causaltraj.tasks.mode_score_refit`, run by
+        ``causaltraj sweep --rescore-from HOST``): epochs and Adam learning rate of the refit. Such a
+        config is not fitted itself (``fit`` raises); 0 (default): no refit.
     """
 
     def __init__(
@@ -93,6 +97,8 @@ class TrajectoryTask(pl.LightningModule):
         sensitivity_guard: bool = True,
         tde_calibration: bool = True,
         tde_alphas: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+        mode_score_refit_epochs: int = 0,
+        mode_score_refit_lr: float = 1e-3,
     ) -> None:
         super().__init__()
         # Under LightningCLI the hparams are the parsed config (class paths, plain values), which lets
@@ -114,6 +120,12 @@ class TrajectoryTask(pl.LightningModule):
         self.group_objective = group_objective
         self.sensitivity_guard = sensitivity_guard
         self.tde_calibration, self.tde_alphas = tde_calibration, [float(a) for a in tde_alphas]
+        if mode_score_refit_epochs < 0 or mode_score_refit_lr <= 0:
+            raise ValueError(
+                "mode_score_refit_epochs must be >= 0 and mode_score_refit_lr > 0, got "
+                f"{mode_score_refit_epochs} and {mode_score_refit_lr}"
+            )
+        self.mode_score_refit_epochs, self.mode_score_refit_lr = mode_score_refit_epochs, mode_score_refit_lr
         #: validation minADE of every α candidate at the last calibration, ``{α: m}``
         self.tde_scores: dict[float, float] | None = None
         self._guard_pending = False
@@ -141,6 +153,13 @@ class TrajectoryTask(pl.LightningModule):
         self._fit_seconds_before, self._fit_clock = self.fit_seconds, None
 
     def on_fit_start(self) -> None:
+        if self.mode_score_refit_epochs:
+            # the refit belongs to a trained host's weights; a fit here would train the host alone
+            raise ValueError(
+                f"this config refits the mode scores of a trained model (mode_score_refit_epochs="
+                f"{self.mode_score_refit_epochs}): train its host config, then run `causaltraj sweep "
+                "--rescore-from HOST` (or causaltraj.tasks.refit_mode_scores on the checkpoint)"
+            )
         self._fit_clock = time.perf_counter()
         # only when a fit starts afresh: a resumed run (ckpt_path) already has its own weights, and
         # validate/test/predict never need the step-1 file

@@ -1,0 +1,140 @@
+"""The mode-score refit: only the score head changes, it keeps the epoch of lowest validation
+minADE_1 (never worse than as trained), it learns a ranking the joint fit did not, and
+``causaltraj sweep --rescore-from`` applies it to a finished host run's weights."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from torch import nn
+
+from causaltraj.baselines import GRUPredictor
+from causaltraj.data.synthetic import SyntheticDataModule
+from causaltraj.eval.sweep import main as sweep
+from causaltraj.metrics.functional import ade_per_mode
+from causaltraj.tasks import refit_mode_scores
+from causaltraj.tasks.mode_score_refit import mode_score_heads, validation_min_ade_1
+from tests.quick_fit import quick_fit_args
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "synthetic"
+TINY = quick_fit_args(48, 16, 16, train_batches=2, val_batches=1, epochs=2, progress_bar=None)
+
+
+def _data() -> SyntheticDataModule:
+    dm = SyntheticDataModule(num_train=128, num_val=64, num_test=16, batch_size=32, seed=0)
+    dm.setup("fit")
+    return dm
+
+
+def _trained_gru(dm: SyntheticDataModule, steps: int = 300) -> GRUPredictor:
+    """A small GRU whose modes are fitted (winner-takes-all ADE) and whose score head never was:
+    its modes lie metres apart, so which one it ranks first matters, and it ranks them at random."""
+    torch.manual_seed(0)
+    model = GRUPredictor(num_modes=4, hidden_dim=32)
+    opt = torch.optim.Adam(model.parameters(), 3e-3)
+    batches = list(dm.train_dataloader())
+    for i in range(steps):
+        b = batches[i % len(batches)]
+        pred = model(b)
+        ade = ade_per_mode(pred.trajectories, b.future, b.future_mask)
+        loss = ade.min(-1).values.mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return model
+
+
+def _independent_min_ade_1(model: nn.Module, batches) -> float:
+    """minADE_1 by hand: per sample the top mode's mean step error over the valid future steps."""
+    errors = []
+    with torch.no_grad():
+        for b in batches:
+            pred = model(b)
+            top = pred.mode_logits.argmax(-1)
+            traj = pred.trajectories[torch.arange(len(top)), top]  # B × T × 2
+            step = (traj - b.future).norm(dim=-1)
+            mask = b.future_mask.float()
+            keep = mask.sum(-1) > 0
+            errors.append(((step * mask).sum(-1) / mask.sum(-1).clamp(min=1))[keep])
+    return float(torch.cat(errors).mean())
+
+
+def test_the_refit_learns_the_ranking_and_changes_nothing_else():
+    dm = _data()
+    model = _trained_gru(dm)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    val = list(dm.val_dataloader())
+    untrained_score = _independent_min_ade_1(model.eval(), val)
+    with torch.no_grad():
+        trajectories = model(val[0]).trajectories.clone()
+    flags = {n: p.requires_grad for n, p in model.named_parameters()}
+
+    done = refit_mode_scores(model, dm.train_dataloader, dm.val_dataloader, epochs=6, lr=1e-2)
+
+    assert done.scores[0] == pytest.approx(untrained_score, rel=1e-5)
+    assert done.epoch > 0 and done.scores[done.epoch] < untrained_score  # the ranking is learnt again
+    assert done.scores[done.epoch] == min(done.scores)  # the kept epoch is the lowest point
+    assert _independent_min_ade_1(model, val) == pytest.approx(done.scores[done.epoch], rel=1e-5)
+    changed = {k for k, v in model.state_dict().items() if not torch.equal(v, before[k])}
+    assert changed and all(k.startswith("mode_score.") for k in changed)
+    with torch.no_grad():
+        assert torch.equal(model(val[0]).trajectories, trajectories)
+    assert {n: p.requires_grad for n, p in model.named_parameters()} == flags and not model.training
+
+
+def test_on_a_tie_the_head_as_trained_is_kept():
+    dm = _data()
+    model = _trained_gru(dm)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    # a zero learning rate: every epoch validates as the trained head does, so epoch 0 is kept
+    done = refit_mode_scores(model, dm.train_dataloader, dm.val_dataloader, epochs=2, lr=0.0)
+    assert done.epoch == 0 and len(done.scores) == 3 and len(set(done.scores)) == 1
+    assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())
+
+
+def test_what_names_no_head_or_holds_no_future_is_refused():
+    with pytest.raises(ValueError, match="names no mode-score modules"):
+        mode_score_heads(nn.Linear(2, 2))
+    model = GRUPredictor(num_modes=3, hidden_dim=16)
+    assert mode_score_heads(model) == ["mode_score"]
+    with pytest.raises(ValueError, match="epochs >= 1"):
+        refit_mode_scores(model, list, list, epochs=0)
+    with pytest.raises(ValueError, match="no sample with a future"):
+        validation_min_ade_1(model, [])
+
+
+def test_the_native_model_and_the_wrapper_name_their_score_heads():
+    from causaltraj.models import CausalTraj
+
+    model = CausalTraj(num_modes=4, dim=16, map_features=None, bev_channels=None, variant="D", n_strata=1)
+    assert mode_score_heads(model) == ["host.decoder.score", "host.decoder.trajectory_embed"]
+
+
+def _sweep(out: Path, config: str, *extra: str) -> int:
+    return sweep(["--configs", str(CONFIGS / config), "--seeds", "0", "--out", str(out), *extra, "--", *TINY])
+
+
+def test_sweep_rescore_from_refits_the_host_weights_and_keeps_its_trajectories(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    with pytest.raises(SystemExit):  # no finished host run yet
+        _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru")
+    assert "--rescore-from: no finished host run" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="refits the mode scores of a trained model"):
+        _sweep(tmp_path / "trained", "gru_rescored.yaml")  # fit refuses a refit config
+    assert _sweep(out, "gru.yaml") == 0
+    assert _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru") == 0
+    host = json.loads((out / "gru" / "all" / "seed0" / "result.json").read_text())
+    got = json.loads((out / "gru_rescored" / "all" / "seed0" / "result.json").read_text())
+    assert got["weights_from"] == host["folder"] and got["epochs"] == host["epochs"]
+    assert len(got["rescore_scores"]) == 6 and got["rescore_scores"][got["rescore_epoch"]] == min(got["rescore_scores"])
+    # the trajectories are the host's: every best-of-K figure is unchanged
+    assert got["metrics"]["minADE_5"] == pytest.approx(host["metrics"]["minADE_5"], rel=1e-6)
+    assert got["metrics"]["minFDE_5"] == pytest.approx(host["metrics"]["minFDE_5"], rel=1e-6)
+    assert (out / "gru_rescored" / "all" / "seed0" / "checkpoints" / "rescored.ckpt").is_file()
+    with pytest.raises(SystemExit):
+        _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru", "--tde-from", "gru")
+    with pytest.raises(ValueError, match="mode_score_refit_epochs > 0"):  # a config that asks for no refit
+        _sweep(out, "gru_causal.yaml", "--rescore-from", "gru")
