@@ -56,12 +56,17 @@ from typing import Any
 
 from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.experiment.factory import absolute_overrides, build
-from causaltraj.experiment.host_weights import check_same_weights, holds_weights, host_weights_digest
+from causaltraj.experiment.host_weights import (
+    check_same_weights,
+    evaluate_on_host_weights,
+    holds_weights,
+    host_weights_digest,
+)
 from causaltraj.experiment.protocol import fit_or_resume, test_metrics
 from causaltraj.experiment.record import RunRecord, code_commit, load_records
-from causaltraj.experiment.rescore_from_host import rescore_from_host
+from causaltraj.experiment.rescore_from_host import MODE_SCORE_REFIT
 from causaltraj.experiment.run_settings import check_reusable, keep_settings, run_settings, settings_difference
-from causaltraj.experiment.tde_from_host import tde_from_host
+from causaltraj.experiment.tde_from_host import TDE_CALIBRATION
 from causaltraj.tool_args import ToolParser
 
 _QUIET = ["--trainer.enable_progress_bar", "false"]
@@ -360,7 +365,8 @@ def main(argv: Sequence[str]) -> int:
     if args.tde_from is not None and args.rescore_from is not None:
         parser.error("--tde-from and --rescore-from: one post-hoc step per call")
     base = args.tde_from if args.tde_from is not None else args.rescore_from
-    flag = "--tde-from" if args.tde_from is not None else "--rescore-from"
+    post_hoc = TDE_CALIBRATION if args.tde_from is not None else MODE_SCORE_REFIT
+    flag = post_hoc.flag
     pairs: list[tuple[str, str]] = args.pairs
     axis_name, values = None, [""]
     if args.axis:
@@ -412,13 +418,14 @@ def main(argv: Sequence[str]) -> int:
         if base is None:
             run_one(cfg, seed, folder, overrides, args.max_time, test_overrides, value, settings=wanted[folder])
             continue
-        (tde_from_host if args.tde_from is not None else rescore_from_host)(
+        evaluate_on_host_weights(
             cfg,
             seed,
             folder,
             overrides,
             test_overrides,
             hosts[folder],
+            post_hoc,
             value,
             commit=_COMMIT,
             settings=wanted[folder],

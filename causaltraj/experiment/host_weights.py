@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,17 @@ QUIET = ["--trainer.enable_progress_bar", "false"]
 #: the record fields it sets (e.g. ``tde_alpha``), called after the validation (TDE chooses α there).
 #: The step's and the validation's wall time become ``fit_seconds``.
 PostHocStep = Callable[[Experiment, str], Callable[[], dict[str, Any]]]
+
+
+@dataclass(frozen=True)
+class PostHoc:
+    """A post-hoc step as ``causaltraj sweep`` offers it: ``flag`` (its option, which opens its
+    error messages), ``checkpoint`` (the file name of the model it stores) and ``step`` (given the
+    config path, the :data:`PostHocStep` for it)."""
+
+    flag: str
+    checkpoint: str
+    step: Callable[[str], PostHocStep]
 
 
 def holds_weights(host: RunRecord) -> bool:
@@ -80,15 +92,13 @@ def evaluate_on_host_weights(
     overrides: list[str],
     test_overrides: list[str],
     host: RunRecord,
-    step: PostHocStep,
-    checkpoint_name: str,
-    flag: str,
+    post_hoc: PostHoc,
     axis: str = "",
     commit: str | None = None,
     settings: dict[str, Any] | None = None,
 ) -> RunRecord:
-    """Build ``config`` in ``folder``, apply ``step`` to it with the ``host`` run's tested
-    checkpoint, validate, store the model as ``folder/checkpoints/<checkpoint_name>``, test it, and
+    """Build ``config`` in ``folder``, apply ``post_hoc``'s step to it with the ``host`` run's tested
+    checkpoint, validate, store the model as ``folder/checkpoints/<post_hoc.checkpoint>``, test it, and
     store the record as ``folder/result.json`` (returned as it is when that exists, after
     :func:`check_same_weights`). ``epochs`` and ``best_epoch`` are the host's, ``fit_seconds`` the
     step's and the validation's wall time, ``val_score`` the config's monitored validation metric
@@ -96,7 +106,8 @@ def evaluate_on_host_weights(
     ``settings.json`` and in the record.
 
     Raises ``ValueError`` when the host run has no tested checkpoint on this machine, and whatever
-    ``step`` raises (a config it does not apply to, weights that do not fit)."""
+    the step raises (a config it does not apply to, weights that do not fit)."""
+    checkpoint_name, flag = post_hoc.checkpoint, post_hoc.flag
     result_file = folder / "result.json"
     if result_file.is_file():
         check_same_weights(folder, host, host_weights_digest(host), flag)
@@ -122,7 +133,7 @@ def evaluate_on_host_weights(
     try:
         exp = build(config, list(overrides) + QUIET, seed, run_dir=folder)
         start = time.perf_counter()
-        fields = step(exp, str(host.best_checkpoint))
+        fields = post_hoc.step(config)(exp, str(host.best_checkpoint))
         exp.trainer.validate(exp.task, datamodule=exp.datamodule, verbose=False)
         extra = fields()
         seconds = time.perf_counter() - start

@@ -3,11 +3,12 @@
 ``CausalWrapper(host, combine="tde")`` trains exactly as its host: the counterfactual enters only
 at inference, Y = Y_f − α·(Y_c − Ȳ_c), with α chosen on validation, and the fit is the host's bit
 for bit (same seed, same weights after every step; ``tests/eval/test_tde_from_host.py``).
-Training it a second time would cost a second fit for the same weights. :func:`tde_from_host`
-instead loads the finished host run's tested checkpoint into the wrapper's host, calibrates α on
-the validation split (the task's own calibration: every candidate of ``tde_alphas``, the lowest
-validation minADE), stores that model as ``checkpoints/tde.ckpt`` and tests it — the total direct
-effect of Tang et al. (CVPR 2020) exactly as they apply it, to a trained model at inference.
+Training it a second time would cost a second fit for the same weights. :data:`TDE_CALIBRATION`
+(run by :func:`causaltraj.experiment.host_weights.evaluate_on_host_weights`) instead loads the
+finished host run's tested checkpoint into the wrapper's host, calibrates α on the validation split
+(the task's own calibration: every candidate of ``tde_alphas``, the lowest validation minADE),
+stores that model as ``checkpoints/tde.ckpt`` and tests it — the total direct effect of Tang et
+al. (CVPR 2020) exactly as they apply it, to a trained model at inference.
 
 One difference from training the wrapped config: a wrapped fit may pick another epoch's checkpoint
 when some α > 0 validates better at that epoch; here the checkpoint is the host's choice (α = 0),
@@ -17,19 +18,10 @@ so the pair of records measures what TDE changes on the same weights and nothing
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 from causaltraj.experiment.factory import Experiment
-from causaltraj.experiment.host_weights import (
-    check_same_weights,
-    evaluate_on_host_weights,
-    holds_weights,
-    host_weights_digest,
-)
-from causaltraj.experiment.record import RunRecord
-
-__all__ = ["check_same_weights", "holds_weights", "host_state_for_wrapper", "host_weights_digest", "tde_from_host"]
+from causaltraj.experiment.host_weights import PostHoc
 
 #: wrapper state a host checkpoint cannot hold: set by the calibration, or (the counterfactual's
 #: running mean) unused by every counterfactual but ``mean_history``
@@ -80,37 +72,7 @@ def _calibrate(config: str) -> Callable[[Experiment, str], Callable[[], dict[str
     return step
 
 
-def tde_from_host(
-    config: str,
-    seed: int,
-    folder: Path,
-    overrides: list[str],
-    test_overrides: list[str],
-    host: RunRecord,
-    axis: str = "",
-    commit: str | None = None,
-    settings: dict[str, Any] | None = None,
-) -> RunRecord:
-    """Evaluate ``config`` (a ``CausalWrapper`` with ``combine: tde``) on the weights of the
-    finished ``host`` run (:func:`causaltraj.experiment.host_weights.evaluate_on_host_weights`:
-    the record is ``folder/result.json``, reused when it exists; its checkpoint ``tde.ckpt``).
-    ``fit_seconds`` is the calibration's wall time, ``tde_alpha`` the chosen α and ``tde_scores``
-    the calibration's score of every candidate α; ``val_score`` is the validation metric of the
-    calibrated model.
-
-    Raises ``ValueError`` when ``config`` is not a TDE wrapper, when the host run has no tested
-    checkpoint, or when its weights do not fit the wrapper's host (another architecture)."""
-    return evaluate_on_host_weights(
-        config,
-        seed,
-        folder,
-        overrides,
-        test_overrides,
-        host,
-        _calibrate(config),
-        "tde.ckpt",
-        "--tde-from",
-        axis=axis,
-        commit=commit,
-        settings=settings,
-    )
+#: ``causaltraj sweep --tde-from``: α calibrated on the host's weights, stored as ``tde.ckpt``; the
+#: record's ``fit_seconds`` is the calibration's wall time, ``tde_alpha`` the chosen α and
+#: ``tde_scores`` the calibration's score of every candidate
+TDE_CALIBRATION = PostHoc("--tde-from", "tde.ckpt", _calibrate)

@@ -102,19 +102,21 @@ def test_a_wrapped_checkpoint_is_not_taken_for_a_host():
 
 def test_a_host_record_without_its_weights_says_how_to_train_it_again(tmp_path):
     from causaltraj.experiment import RunRecord
-    from causaltraj.experiment.tde_from_host import tde_from_host
+    from causaltraj.experiment.host_weights import evaluate_on_host_weights
+    from causaltraj.experiment.tde_from_host import TDE_CALIBRATION
 
     host_folder = tmp_path / "gru" / "all" / "seed0"
     host = RunRecord("gru", str(CONFIGS / "gru.yaml"), 0, folder=str(host_folder))
     host.best_checkpoint = str(host_folder / "checkpoints" / "best.ckpt")  # restored: the file is not there
     with pytest.raises(ValueError, match=r"no tested checkpoint .*remove .*seed0/result\.json"):
-        tde_from_host(str(CONFIGS / "gru_causal.yaml"), 0, tmp_path / "gru_causal" / "all" / "seed0", [], [], host)
+        folder = tmp_path / "gru_causal" / "all" / "seed0"
+        evaluate_on_host_weights(str(CONFIGS / "gru_causal.yaml"), 0, folder, [], [], host, TDE_CALIBRATION)
     assert not (tmp_path / "gru_causal").exists()  # nothing written for a run that cannot be made
 
 
 def test_a_finished_evaluation_of_another_host_run_is_refused(tmp_path):
+    from causaltraj.experiment.host_weights import check_same_weights
     from causaltraj.experiment.record import RunRecord
-    from causaltraj.experiment.tde_from_host import check_same_weights
 
     folder = tmp_path / "gru_causal" / "all" / "seed0"
     folder.mkdir(parents=True)
