@@ -29,6 +29,9 @@ validation error responds to removing the counterfactual's effect: per config, t
 of the validation minADE (all modes) at α = 0 (the host's own prediction) and its mean change at
 each larger α, and in how many runs validation chose an α above 0.
 
+For mode-score refits (``--rescore-from``) another table gives the validation minADE_1 before and
+after the refit, and the epoch kept.
+
 ``--splits`` adds one row per model and split over the runs finished so far (mean ± std over their
 seeds), for a table still being made.
 
@@ -128,7 +131,37 @@ def zoo_table(records: Sequence[RunRecord], metrics: Sequence[str], pairs: Seque
     ]
     differences = paired_differences(records, list(dict.fromkeys([*default_pairs(records), *pairs])), metrics)
     tde = tde_response_table(records)
-    return "\n".join(lines) + "\n" + differences + (f"\n{tde}\n" if tde else "")
+    refit = refit_table(records)
+    return "\n".join(lines) + "\n" + differences + (f"\n{tde}\n" if tde else "") + (f"\n{refit}\n" if refit else "")
+
+
+def refit_table(records: Sequence[RunRecord]) -> str:
+    """Markdown: per config with recorded mode-score refits (``rescore_scores``), the validation
+    minADE_1 (m) as trained (epoch 0) and at the kept epoch (means over runs), the mean change, the
+    mean epoch kept and in how many runs an epoch above 0 was kept; ``""`` when no record holds one."""
+    by_config: dict[str, list[RunRecord]] = {}
+    for r in records:
+        if r.rescore_scores:
+            by_config.setdefault(Path(r.config).stem, []).append(r)
+    if not by_config:
+        return ""
+    rows = []
+    for name, runs in by_config.items():
+        before = [r.rescore_scores[0] for r in runs]
+        after = [r.rescore_scores[r.rescore_epoch or 0] for r in runs]
+        rows.append(
+            [
+                name,
+                str(len(runs)),
+                f"{statistics.mean(before):.3f}",
+                f"{statistics.mean(after):.3f}",
+                f"{statistics.mean(a - b for a, b in zip(after, before)):+.3f}",
+                f"{statistics.mean(r.rescore_epoch or 0 for r in runs):.1f}",
+                f"{sum(1 for r in runs if (r.rescore_epoch or 0) > 0)} of {len(runs)}",
+            ]
+        )
+    head = ["model", "runs", "val minADE_1 as trained", "after the refit", "change", "epoch kept", "kept epoch > 0"]
+    return "The mode-score refit on validation (each run's refit; mean over runs):\n\n" + markdown_table(head, rows)
 
 
 def tde_response_table(records: Sequence[RunRecord]) -> str:

@@ -138,3 +138,24 @@ def test_sweep_rescore_from_refits_the_host_weights_and_keeps_its_trajectories(t
         _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru", "--tde-from", "gru")
     with pytest.raises(ValueError, match="mode_score_refit_epochs > 0"):  # a config that asks for no refit
         _sweep(out, "gru_causal.yaml", "--rescore-from", "gru")
+
+
+def test_a_record_keeps_the_refit_curve_and_refuses_a_damaged_one():
+    from causaltraj.experiment import RunRecord
+
+    record = RunRecord("gru_rescored", "gru_rescored.yaml", 0, rescore_epoch=2, rescore_scores=[0.5, 0.4, 0.3])
+    again = RunRecord.from_json(record.to_json())
+    assert again.rescore_epoch == 2 and again.rescore_scores == [0.5, 0.4, 0.3]
+    with pytest.raises(ValueError, match="rescore_scores"):
+        RunRecord.from_dict({**record.to_dict(), "rescore_scores": {"0": 0.5}})
+
+
+def test_the_readme_refit_lines_run_as_written():
+    import re
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.S) if "refit_mode_scores(" in b)
+    datamodule = _data()
+    scope = {"model": _trained_gru(datamodule, steps=30), "datamodule": datamodule}
+    exec(block.replace("epochs=20", "epochs=1"), scope)  # one epoch: the lines, not the budget
+    assert scope["done"].epoch in (0, 1) and len(scope["done"].scores) == 2

@@ -167,3 +167,26 @@ def test_pairs_beyond_the_plug_in_twins_are_compared_run_by_run(tmp_path, capsys
     with pytest.raises(SystemExit):
         main([str(out), "--metrics", "minADE_20", "--pairs", "gru"])
     assert "argument --pairs: expected BASE:OTHER, two config names (file stems), got 'gru'" in capsys.readouterr().err
+
+
+def test_a_refit_row_names_its_host_and_the_mean_refit_epoch(tmp_path):
+    out, values = _folder(tmp_path)
+    for seed, epoch in ((0, 4), (1, 7)):
+        for scene in SCENES:
+            _record(
+                out,
+                "gru_rescored",
+                scene,
+                seed,
+                values[seed, scene],
+                weights_from=str(out / "gru" / scene / f"seed{seed}"),
+                rescore_epoch=epoch,
+                rescore_scores=[0.5] * epoch + [0.4 - 0.01 * seed] + [0.45] * (20 - epoch),
+            )
+    records = [RunRecord.load(p) for p in sorted(out.glob("*/*/seed*/result.json"))]
+    row = next(line for line in zoo_table(records, ["minADE_20"]).splitlines() if line.startswith("| gru_rescored |"))
+    assert row.rstrip().endswith("| gru (refit epoch 5.5) |")
+    # validation minADE_1 0.5 as trained in all six runs, 0.40 / 0.39 after: mean change −0.105
+    lines = zoo_table(records, ["minADE_20"]).splitlines()
+    refit = next(line for line in lines if line.startswith("| gru_rescored | 6 |"))
+    assert refit == "| gru_rescored | 6 | 0.500 | 0.395 | -0.105 | 5.5 | 6 of 6 |"
