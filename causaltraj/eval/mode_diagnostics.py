@@ -2,7 +2,8 @@
 
 A model can have a good minADE_k (one of its k modes lands near the truth) and a bad minADE_1 (the
 mode it ranks first is another one). These figures tell the two failures apart, per checkpoint, on
-the validation (or test) split:
+the validation (or test) split (for the second, :func:`causaltraj.tasks.refit_mode_scores` refits
+the score head on the frozen model):
 
 * ``minADE_1`` / ``minADE_K`` (m): the most probable mode's ADE, and the best mode's;
 * ``top = best``: how often the most probable mode is the one closest to the truth;

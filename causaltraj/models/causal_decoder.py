@@ -9,7 +9,9 @@ alone (the first version), the 20-mode model on ETH/UCY learnt uniform mode prob
 one of its worst modes first, although its tokens differ across modes about as much as across scenes
 (``causaltraj eval modes``; docs/real_data.md, "Why the native model lost"): the score MLP did not
 learn which trajectory the decoder's GRU makes of a token. The trajectory enters detached: the score
-learns to rank the modes and does not pull them towards what is easy to rank.
+learns to rank the modes and does not pull them towards what is easy to rank. Where the joint fit
+still leaves the ranking near chance (ETH/UCY with univ held out), refitting ``score`` and
+``trajectory_embed`` on the frozen model recovers it (:func:`causaltraj.tasks.refit_mode_scores`).
 """
 
 from __future__ import annotations
