@@ -9,8 +9,8 @@
 #            summary.md. Existing copies are replaced only by a newer source.
 #   restore  every RECORDS/**/result.json that RUNS lacks → RUNS (never overwrites). A restored run
 #            counts as finished: `causaltraj sweep` skips it, `causaltraj zoo` and
-#            `python -m causaltraj.eval.grid_choice` read it; only a `--tde-from` evaluation, which
-#            needs the host run's checkpoint, must train the host again.
+#            `python -m causaltraj.eval.grid_choice` read it; only a `--tde-from` or `--rescore-from`
+#            evaluation, which needs the host run's checkpoint, must train the host again.
 #
 # Usage: scripts/records.sh keep|restore [RUNS [RECORDS]]   (defaults runs/zoo and records/zoo)
 set -euo pipefail
