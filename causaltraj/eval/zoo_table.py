@@ -32,6 +32,7 @@ each larger α, and in how many runs validation chose an α above 0.
 For mode-score refits (``--rescore-from``) another table gives the validation minADE_1 before and
 after the refit, and the epoch kept.
 
+``--seeds`` keeps the runs of the seeds given (to compare models on the seeds they all have).
 ``--splits`` adds one row per model and split over the runs finished so far (mean ± std over their
 seeds), for a table still being made.
 
@@ -230,6 +231,9 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("folder", help="a causaltraj sweep --out folder")
     parser.add_argument("--metrics", nargs="+", required=True, help="test metrics to tabulate, e.g. minADE_20")
     parser.add_argument("--configs", nargs="*", default=None, help="only these configs (file stems), in this order")
+    parser.add_argument(
+        "--seeds", nargs="*", type=int, default=None, help="only the runs of these seeds (e.g. those every model has)"
+    )
     parser.add_argument("--out", default=None, help="also write the table to this markdown file")
     add_pairs_argument(parser)
     parser.add_argument(
@@ -243,8 +247,11 @@ def main(argv: Sequence[str]) -> int:
     if args.configs is not None:
         order = {name: i for i, name in enumerate(args.configs)}
         records = sorted((r for r in records if Path(r.config).stem in order), key=lambda r: order[Path(r.config).stem])
+    if args.seeds is not None:
+        records = [r for r in records if r.seed in set(args.seeds)]
     if not records:
-        parser.error(f"{folder}: no finished run (no */*/seed*/result.json)")
+        which = " of the seeds asked for" if args.seeds else ""
+        parser.error(f"{folder}: no finished run (no */*/seed*/result.json{which})")
     missing = [m for m in args.metrics if not any(m in r.metrics for r in records)]
     if missing:
         known = sorted({m for r in records for m in r.metrics})

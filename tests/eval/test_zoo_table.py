@@ -110,6 +110,14 @@ def test_the_split_rows_cover_unfinished_seeds(tmp_path, capsys):
     eth = [values[s, "eth"] for s in range(4)]
     assert f"{statistics.mean(univ):.3f} ± {statistics.stdev(univ):.3f}" in rows["univ"]
     assert "| 0 1 2 3 |" in rows["eth"] and f"{statistics.mean(eth):.3f} ± {statistics.stdev(eth):.3f}" in rows["eth"]
+    # --seeds keeps those seeds' runs only
+    assert main([str(out), "--metrics", "minADE_20", "--configs", "gru", "--splits", "--seeds", "1", "3"]) == 0
+    text = capsys.readouterr().out.split("Per split")[1]
+    rows = {line.split("|")[2].strip(): line for line in text.splitlines() if line.startswith("| gru |")}
+    assert "| 1 |" in rows["univ"] and f"{values[1, 'univ']:.3f}" in rows["univ"] and "| 1 3 |" in rows["eth"]
+    with pytest.raises(SystemExit):
+        main([str(out), "--metrics", "minADE_20", "--seeds", "7"])
+    assert "of the seeds asked for" in capsys.readouterr().err
 
 
 def test_the_counterfactuals_removal_on_validation_is_tabulated(tmp_path, capsys):
