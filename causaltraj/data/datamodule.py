@@ -275,7 +275,12 @@ class TrajectoryDataModule(pl.LightningDataModule):
         self._cap_counts[0] += batch.batch_size
         for k, n in enumerate(batch.capped):
             self._cap_counts[k + 1] += int(n)
-        training = self.trainer is not None and self.trainer.training
+        return self.transformed(batch, training=self.trainer is not None and self.trainer.training)
+
+    def transformed(self, batch: SceneBatch, training: bool) -> SceneBatch:
+        """``batch`` after the training transforms (``training``: drawn from the training stream)
+        or the evaluation transforms (per-sample streams) — what fit, validate and test apply to
+        every batch after it reaches its device; for code that iterates the loaders itself."""
         transforms = self.train_transforms if training else self.eval_transforms
         if not transforms:
             return batch

@@ -160,6 +160,21 @@ def checked_host(folder: Path, settings: dict[str, Any], flag: str = "--tde-from
     return host
 
 
+def asks_for_refit(settings: dict[str, Any]) -> bool:
+    """Whether the run of ``settings`` (:func:`~causaltraj.experiment.run_settings.run_settings`)
+    refits mode scores: ``mode_score_refit_epochs`` > 0 in its task, from an override or else from
+    its config (the last config that sets it)."""
+    given = settings["overrides"].get("model.mode_score_refit_epochs")
+    if given is None:
+        for config in settings["configs"]:
+            init = (config.get("model") or {}).get("init_args") or {}
+            given = init.get("mode_score_refit_epochs", given)
+    try:
+        return int(given or 0) > 0
+    except (TypeError, ValueError):
+        return False  # the task's own check names a bad value
+
+
 #: the commit of the code this process imported (what actually runs), recorded with every result
 _COMMIT = code_commit()
 
@@ -397,6 +412,14 @@ def main(argv: Sequence[str]) -> int:
                 parser.error(f"two runs of this call would share the folder {folder} (configs with one name?)")
             wanted[folder] = settings
             check_reusable(folder, settings)
+            refits = asks_for_refit(settings)
+            if refits and args.rescore_from is None:
+                raise ValueError(
+                    f"{cfg}: it refits the mode scores of a trained host (mode_score_refit_epochs > 0): run it "
+                    "with --rescore-from HOST"
+                )
+            if args.rescore_from is not None and not refits:
+                raise ValueError(f"{cfg}: --rescore-from needs a config with mode_score_refit_epochs > 0")
             if base is not None:
                 host_folder = out / base / folder.parent.name / folder.name
                 host = checked_host(host_folder, settings, flag)

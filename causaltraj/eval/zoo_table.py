@@ -250,7 +250,7 @@ def main(argv: Sequence[str]) -> int:
     if args.seeds is not None:
         records = [r for r in records if r.seed in set(args.seeds)]
     if not records:
-        which = " of the seeds asked for" if args.seeds else ""
+        which = " of the seeds asked for" if args.seeds is not None else ""
         parser.error(f"{folder}: no finished run (no */*/seed*/result.json{which})")
     missing = [m for m in args.metrics if not any(m in r.metrics for r in records)]
     if missing:

@@ -124,6 +124,9 @@ class RunRecord:
             if not isinstance(curve, list):
                 raise ValueError(f"field 'rescore_scores': expected a list of numbers, got {type(curve).__name__}")
             values["rescore_scores"] = [float(v) for v in curve]
+            kept = values.get("rescore_epoch")
+            if kept is not None and not (isinstance(kept, int) and 0 <= kept < len(curve)):
+                raise ValueError(f"field 'rescore_epoch': {kept!r} is not an epoch of its {len(curve)}-point curve")
         if values.get("tde_scores") is not None:
             values["tde_scores"] = {str(k): float(v) for k, v in values["tde_scores"].items()}
         return cls(**values)

@@ -38,9 +38,15 @@ def _refit(config: str) -> Callable[[Experiment, str], Callable[[], dict[str, An
         load_task_weights(task, checkpoint, "the host checkpoint")
         dm = exp.datamodule
         dm.setup("fit")
-        # the batches fit and validate would see (the datamodule's loaders, its train transforms)
+        # the batches fit and validate would see: the datamodule's loaders and transforms
+        # (training augmentation for the refit, evaluation transforms for choosing its epoch)
         done = refit_mode_scores(
-            task.model, dm.train_dataloader, dm.val_dataloader, epochs, lr=float(task.mode_score_refit_lr)
+            task.model,
+            dm.train_dataloader,
+            dm.val_dataloader,
+            epochs,
+            lr=float(task.mode_score_refit_lr),
+            transform=getattr(dm, "transformed", None),
         )
         return lambda: {"rescore_epoch": done.epoch, "rescore_scores": [round(s, 6) for s in done.scores]}
 

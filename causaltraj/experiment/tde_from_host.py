@@ -38,7 +38,7 @@ def host_state_for_wrapper(state: dict, what: str) -> dict:
 
 
 def _calibrate(config: str) -> Callable[[Experiment, str], Callable[[], dict[str, Any]]]:
-    """The post-hoc step of :func:`tde_from_host`: checks that ``config`` is a TDE wrapper its task
+    """The post-hoc step of :data:`TDE_CALIBRATION`: checks that ``config`` is a TDE wrapper its task
     calibrates, loads the host's weights into the wrapper's host; α is chosen by the validation
     that follows (the task calibrates at each validation epoch's start)."""
 

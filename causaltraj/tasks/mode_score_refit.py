@@ -66,12 +66,23 @@ def _best_mode_ade(pred: Prediction, batch: SceneBatch) -> tuple[Tensor, Tensor]
     return ade_per_mode(pred.trajectories, batch.future, batch.future_mask)[keep], pred.mode_logits[keep]
 
 
-@torch.no_grad()
-def validation_min_ade_1(model: Callable[[SceneBatch], Prediction], batches: Iterable[SceneBatch]) -> float:
-    """minADE_1 (m): the ADE of the top-scored mode, averaged over every sample with a future.
-    Raises ``ValueError`` when no batch holds one (never a NaN)."""
-    total, count = 0.0, 0
+Transform = Callable[[SceneBatch, bool], SceneBatch]
+
+
+def _prepared(batches: Iterable[SceneBatch], device: torch.device, transform: Transform | None, training: bool):
     for batch in batches:
+        batch = batch.to(device)
+        yield batch if transform is None else transform(batch, training)
+
+
+@torch.no_grad()
+def validation_min_ade_1(model: nn.Module, batches: Iterable[SceneBatch], transform: Transform | None = None) -> float:
+    """minADE_1 (m): the ADE of the top-scored mode, averaged over every sample with a future (the
+    batches moved to the model's device, then ``transform(batch, False)`` when given). Raises
+    ``ValueError`` when no batch holds one (never a NaN)."""
+    device = next(model.parameters()).device
+    total, count = 0.0, 0
+    for batch in _prepared(batches, device, transform, training=False):
         ade, logits = _best_mode_ade(model(batch), batch)
         total += float(ade.gather(1, logits.argmax(-1, keepdim=True)).sum())
         count += ade.shape[0]
@@ -87,13 +98,19 @@ def refit_mode_scores(
     epochs: int,
     lr: float = 1e-3,
     heads: Sequence[str] | None = None,
+    transform: Transform | None = None,
 ) -> ModeScoreRefit:
     """Train the mode-score ``heads`` of ``model`` (default :func:`mode_score_heads`) for ``epochs``
     passes over ``train_batches()`` with Adam at ``lr``, everything else frozen, and leave ``model``
     with the head of the epoch whose ``val_batches()`` minADE_1 was lowest (ties: the earlier).
 
-    ``model`` maps a :class:`SceneBatch` to a :class:`Prediction` with ``K > 1`` modes. On return
-    the model is in eval mode and every parameter's ``requires_grad`` is as it was."""
+    ``model`` maps a :class:`SceneBatch` to a :class:`Prediction` with ``K > 1`` modes. Batches are
+    moved to the model's device, then passed through ``transform(batch, training)`` when given (a
+    datamodule's :meth:`~causaltraj.data.datamodule.TrajectoryDataModule.transformed`: its training
+    augmentation, its evaluation transforms); a loader whose sampler has ``set_epoch`` gets each
+    refit epoch's number, so every epoch draws its own order. On return the model is in eval mode
+    and every parameter's ``requires_grad`` is as it was; if the refit raises, the head is restored
+    as it was before."""
     if epochs < 1:
         raise ValueError(f"refitting mode scores needs epochs >= 1, got {epochs}")
     names = list(heads) if heads is not None else mode_score_heads(model)
@@ -102,7 +119,11 @@ def refit_mode_scores(
     if not trained:
         raise ValueError(f"{type(model).__name__}: the modules {names} hold no parameters to refit")
     flags = {p: p.requires_grad for p in model.parameters()}
+    device = trained[0].device
     start = time.perf_counter()
+    initial = [copy.deepcopy(m.state_dict()) for m in modules]
+    kept = (0, initial)
+    finished = False
     try:
         model.eval()
         for p in model.parameters():
@@ -110,10 +131,13 @@ def refit_mode_scores(
         for p in trained:
             p.requires_grad_(True)
         optimiser = torch.optim.Adam(trained, lr=lr)
-        scores = [validation_min_ade_1(model, val_batches())]
-        kept = (0, [copy.deepcopy(m.state_dict()) for m in modules])
+        scores = [validation_min_ade_1(model, val_batches(), transform)]
         for epoch in range(1, epochs + 1):
-            for batch in train_batches():
+            loader = train_batches()
+            sampler = getattr(loader, "sampler", None)
+            if hasattr(sampler, "set_epoch"):
+                sampler.set_epoch(epoch)  # type: ignore[union-attr]
+            for batch in _prepared(loader, device, transform, training=True):
                 ade, logits = _best_mode_ade(model(batch), batch)
                 if ade.shape[0] == 0:
                     continue
@@ -123,12 +147,14 @@ def refit_mode_scores(
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 optimiser.step()
-            scores.append(validation_min_ade_1(model, val_batches()))
+            scores.append(validation_min_ade_1(model, val_batches(), transform))
             if scores[-1] < scores[kept[0]]:
                 kept = (epoch, [copy.deepcopy(m.state_dict()) for m in modules])
-        for module, state in zip(modules, kept[1], strict=True):
-            module.load_state_dict(state)
+        finished = True
     finally:
+        # the kept epoch's head; after an error, the head as it was
+        for module, state in zip(modules, kept[1] if finished else initial, strict=True):
+            module.load_state_dict(state)
         for p, flag in flags.items():
             p.requires_grad_(flag)
     return ModeScoreRefit(epoch=kept[0], scores=scores, seconds=time.perf_counter() - start)

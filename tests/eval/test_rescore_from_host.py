@@ -65,6 +65,9 @@ def _independent_min_ade_1(model: nn.Module, batches) -> float:
 def test_the_refit_learns_the_ranking_and_changes_nothing_else():
     dm = _data()
     model = _trained_gru(dm)
+    # one frozen weight in the trunk and one in the head: the refit must leave both flags as they are
+    model.target_gru.weight_hh_l0.requires_grad_(False)
+    model.mode_score[0].bias.requires_grad_(False)
     before = {k: v.clone() for k, v in model.state_dict().items()}
     val = list(dm.val_dataloader())
     untrained_score = _independent_min_ade_1(model.eval(), val)
@@ -122,8 +125,9 @@ def test_sweep_rescore_from_refits_the_host_weights_and_keeps_its_trajectories(t
     with pytest.raises(SystemExit):  # no finished host run yet
         _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru")
     assert "--rescore-from: no finished host run" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="refits the mode scores of a trained model"):
-        _sweep(tmp_path / "trained", "gru_rescored.yaml")  # fit refuses a refit config
+    with pytest.raises(SystemExit):  # a refit config is not trained: refused before any run
+        _sweep(tmp_path / "trained", "gru_rescored.yaml")
+    assert "run it with --rescore-from HOST" in capsys.readouterr().err
     assert _sweep(out, "gru.yaml") == 0
     assert _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru") == 0
     host = json.loads((out / "gru" / "all" / "seed0" / "result.json").read_text())
@@ -133,11 +137,28 @@ def test_sweep_rescore_from_refits_the_host_weights_and_keeps_its_trajectories(t
     # the trajectories are the host's: every best-of-K figure is unchanged
     assert got["metrics"]["minADE_5"] == pytest.approx(host["metrics"]["minADE_5"], rel=1e-6)
     assert got["metrics"]["minFDE_5"] == pytest.approx(host["metrics"]["minFDE_5"], rel=1e-6)
-    assert (out / "gru_rescored" / "all" / "seed0" / "checkpoints" / "rescored.ckpt").is_file()
+    # the stored model is the host's but for the head, which is the kept epoch's (the host's at 0)
+    ckpt = out / "gru_rescored" / "all" / "seed0" / "checkpoints" / "rescored.ckpt"
+    refit = torch.load(ckpt, weights_only=True)["state_dict"]
+    trained = torch.load(host["best_checkpoint"], weights_only=True)["state_dict"]
+    model_keys = [k for k in trained if k.startswith("model.")]
+    differ = {k for k in model_keys if not torch.equal(refit[k], trained[k])}
+    assert all(k.startswith("model.mode_score.") for k in differ)
+    assert bool(differ) == (got["rescore_epoch"] > 0)
     with pytest.raises(SystemExit):
         _sweep(out, "gru_rescored.yaml", "--rescore-from", "gru", "--tde-from", "gru")
-    with pytest.raises(ValueError, match="mode_score_refit_epochs > 0"):  # a config that asks for no refit
+    assert "one post-hoc step per call" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a config that asks for no refit
         _sweep(out, "gru_causal.yaml", "--rescore-from", "gru")
+    assert "needs a config with mode_score_refit_epochs > 0" in capsys.readouterr().err
+
+
+def test_fit_refuses_a_refit_config(tmp_path, monkeypatch):
+    from causaltraj.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match="refits the mode scores of a trained model"):
+        main(["fit", "--config", str(CONFIGS / "gru_rescored.yaml"), *TINY])
 
 
 def test_a_record_keeps_the_refit_curve_and_refuses_a_damaged_one():
@@ -159,3 +180,19 @@ def test_the_readme_refit_lines_run_as_written():
     scope = {"model": _trained_gru(datamodule, steps=30), "datamodule": datamodule}
     exec(block.replace("epochs=20", "epochs=1"), scope)  # one epoch: the lines, not the budget
     assert scope["done"].epoch in (0, 1) and len(scope["done"].scores) == 2
+
+
+def test_the_refit_applies_the_transforms_and_a_new_order_each_epoch():
+    dm = _data()
+    model = _trained_gru(dm, steps=30)
+    loader = dm.train_dataloader()
+    calls: list[bool] = []
+
+    def transform(batch, training: bool):
+        calls.append(training)
+        return dm.transformed(batch, training)
+
+    refit_mode_scores(model, lambda: loader, dm.val_dataloader, epochs=3, transform=transform)
+    assert loader.sampler.epoch == 3  # set by the refit, one epoch number per pass
+    per_pass_train, per_pass_val = len(loader), len(dm.val_dataloader())
+    assert calls.count(True) == 3 * per_pass_train and calls.count(False) == 4 * per_pass_val
