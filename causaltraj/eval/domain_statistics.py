@@ -3,8 +3,10 @@
 The core is dataset-agnostic: :func:`driving_statistics` turns observed tracks (any datamodule's
 target history + future, target frame) into per-step speed (m/s), acceleration (m/s², the change of
 speed per second) and curvature (1/m, heading change per metre travelled, over steps that move at
-least ``min_speed`` m/s), and :func:`ks_table` runs ``scipy.stats.ks_2samp`` on every pair of domains
-for every statistic. :func:`main` wires it to a config:
+least ``min_speed`` m/s); :func:`collect_from_loader` adds the scene's crowding, ``neighbours`` (the
+neighbour slots per window that hold a real agent, after the datamodule's cap: what a model sees);
+and :func:`ks_table` runs ``scipy.stats.ks_2samp`` on every pair of domains for every statistic.
+:func:`main` wires it to a config:
 
     causaltraj domain-stats --config configs/nuscenes/gru.yaml --split train --output runs/nuscenes/domain_stats
     causaltraj domain-stats --config configs/synthetic/gru.yaml --split train test --group-by split -- \
@@ -27,6 +29,8 @@ from causaltraj.eval.tables import atomic_write_text, markdown_table, write_csv
 from causaltraj.tool_args import ToolParser
 
 STATISTICS: tuple[str, ...] = ("speed", "acceleration", "curvature")
+# per window rather than per step: how crowded the scenes are (a model's social input)
+SCENE_STATISTICS: tuple[str, ...] = ("neighbours",)
 COLUMNS: tuple[str, ...] = (
     "statistic",
     "domain_a",
@@ -135,11 +139,12 @@ def collect_from_loader(
     loader, dt: float, domain_names: Sequence[str] | None = None, min_speed: float = 0.5, pool: bool = False
 ) -> dict[str, dict[str, np.ndarray]]:
     """Statistics per domain of every target in ``loader`` (SceneBatches): history positions followed
-    by the future where it is given. Domains are named by ``domain_names[id]`` or ``domain <id>``;
-    with ``pool`` every target goes into one group, ``all``."""
+    by the future where it is given, and each window's ``neighbours`` (real agents among its neighbour
+    slots). Domains are named by ``domain_names[id]`` or ``domain <id>``; with ``pool`` every target
+    goes into one group, ``all``."""
     import torch
 
-    xs, ms, ds = [], [], []
+    xs, ms, ds, ns = [], [], [], []
     for batch in loader:
         xy, mask = batch.target_history[..., :2], batch.target_history_mask
         if batch.future is not None:
@@ -147,15 +152,17 @@ def collect_from_loader(
         xs.append(xy.double().numpy())
         ms.append(mask.numpy())
         ds.append(batch.domain.numpy())
+        ns.append(batch.neighbour_mask.sum(-1).numpy())
     if not xs:
         raise ValueError("domain-stats: the loader yielded no batch")
     xy, mask, dom = np.concatenate(xs), np.concatenate(ms), np.concatenate(ds)
+    neighbours = np.concatenate(ns).astype(float)
     if pool:
-        return {"all": driving_statistics(xy, mask, dt, min_speed)}
+        return {"all": {**driving_statistics(xy, mask, dt, min_speed), "neighbours": neighbours}}
     out = {}
     for d in np.unique(dom):
         name = domain_names[d] if domain_names is not None and 0 <= d < len(domain_names) else f"domain {d}"
-        out[name] = driving_statistics(xy[dom == d], mask[dom == d], dt, min_speed)
+        out[name] = {**driving_statistics(xy[dom == d], mask[dom == d], dt, min_speed), "neighbours": neighbours[dom == d]}
     return out
 
 
@@ -200,7 +207,7 @@ def main(argv: Sequence[str]) -> int:
             per_domain[key] = stats
     if len(per_domain) < 2:
         print(f"domain-stats: a single group ({', '.join(per_domain)}): nothing to compare")
-    rows = ks_table(per_domain)
+    rows = ks_table(per_domain, (*STATISTICS, *SCENE_STATISTICS))
     md, cs = write_tables(rows, args.output)
     print(to_markdown(rows), end="")
     print(f"written {md} and {cs}")

@@ -79,7 +79,7 @@ def test_command_on_the_nuscenes_fixture(tmp_path, monkeypatch, capsys):
     )
     assert "| speed | singapore-onenorth | boston-seaport |" in capsys.readouterr().out
     rows = list(csv.DictReader((out / "domain_stats.csv").open()))
-    assert [r["statistic"] for r in rows] == ["speed", "acceleration", "curvature"]
+    assert [r["statistic"] for r in rows] == ["speed", "acceleration", "curvature", "neighbours"]
     speed = rows[0]
     assert (speed["domain_a"], speed["domain_b"]) == ("singapore-onenorth", "boston-seaport")
     assert float(speed["mean_b"]) > 1.3 * float(speed["mean_a"])  # the fixture's factor 1.6 (+ pedestrians)
@@ -117,5 +117,21 @@ def test_command_compares_splits_of_the_synthetic_benchmark(tmp_path, monkeypatc
         == 0
     )
     rows = list(csv.DictReader((tmp_path / "out" / "domain_stats.csv").open()))
-    assert [(r["domain_a"], r["domain_b"]) for r in rows] == [("train", "test")] * 3
+    assert [(r["domain_a"], r["domain_b"]) for r in rows] == [("train", "test")] * 4
     assert int(rows[0]["n_a"]) > 0 and int(rows[0]["n_b"]) > 0
+    # one neighbour count per window: n is the split's size, the mean its mean count of real agents
+    crowd = rows[3]
+    assert crowd["statistic"] == "neighbours" and (int(crowd["n_a"]), int(crowd["n_b"])) == (96, 96)
+
+
+def test_neighbour_counts_are_the_real_agents_of_each_window():
+    from causaltraj.eval.domain_statistics import collect_from_loader
+    from causaltraj.experiment.factory import build
+
+    config = Path(__file__).resolve().parents[2] / "configs" / "synthetic" / "gru.yaml"
+    dm = build([str(config)], ["--data.num_train", "32", "--data.num_val", "16", "--data.num_test", "40"]).datamodule
+    dm.setup("test")
+    expected = np.concatenate([[int(m.sum()) for m in b.neighbour_mask] for b in dm.test_dataloader()])
+    found = collect_from_loader(dm.test_dataloader(), 0.5, pool=True)["all"]["neighbours"]
+    np.testing.assert_array_equal(found, expected)
+    assert len(found) == 40 and found.max() > 0
