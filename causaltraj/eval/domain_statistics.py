@@ -162,7 +162,8 @@ def collect_from_loader(
     out = {}
     for d in np.unique(dom):
         name = domain_names[d] if domain_names is not None and 0 <= d < len(domain_names) else f"domain {d}"
-        out[name] = {**driving_statistics(xy[dom == d], mask[dom == d], dt, min_speed), "neighbours": neighbours[dom == d]}
+        stats = driving_statistics(xy[dom == d], mask[dom == d], dt, min_speed)
+        out[name] = {**stats, "neighbours": neighbours[dom == d]}
     return out
 
 
