@@ -34,6 +34,27 @@ def remove_neighbours(batch: SceneBatch, agent_type: int | None = None) -> Scene
     )
 
 
+def keep_nearest_neighbours(batch: SceneBatch, k: int) -> SceneBatch:
+    """Each window's neighbours beyond its ``k`` nearest removed (as :func:`remove_neighbours` removes
+    them): a less crowded copy of the scene. Nearness is the readers' rule
+    (:func:`causaltraj.data.neighbours.nearest_rows`): distance from the target's last observed
+    position (the target frame's origin) at the neighbour's own last observed step."""
+    if k < 0:
+        raise ValueError(f"keep_nearest_neighbours: k must be ≥ 0, got {k}")
+    steps = torch.arange(batch.neighbour_history_mask.shape[-1], device=batch.neighbour_history.device)
+    last = (batch.neighbour_history_mask.long() * (steps + 1)).argmax(-1)  # B × N_a: last valid step
+    xy = batch.neighbour_history[..., :2].gather(2, last[..., None, None].expand(-1, -1, 1, 2)).squeeze(2)
+    dist = torch.where(batch.neighbour_mask, xy.norm(dim=-1), torch.full_like(xy[..., 0], float("inf")))
+    rank = dist.argsort(dim=-1, stable=True).argsort(dim=-1)  # B × N_a: 0 = nearest
+    keep = batch.neighbour_mask & (rank < k)
+    return batch.replace(
+        neighbour_mask=keep,
+        neighbour_history_mask=batch.neighbour_history_mask & keep.unsqueeze(-1),
+        neighbour_history=batch.neighbour_history * keep[..., None, None],
+        neighbour_type=torch.where(keep, batch.neighbour_type, torch.full_like(batch.neighbour_type, -1)),
+    )
+
+
 def remove_map(batch: SceneBatch) -> SceneBatch:
     """Every map polyline removed (masked out and zeroed); the BEV is left as it is."""
     if batch.map_polylines is None:

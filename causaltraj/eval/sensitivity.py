@@ -1,7 +1,8 @@
 """``causaltraj eval sensitivity``: which inputs does a trained model use?
 
 For each input group of the test data — the target history, all neighbours and each neighbour
-type, the map and each map attribute, the BEV — the mean displacement (m) of the predicted
+type (and, with ``--nearest K ...``, the neighbours beyond each window's K nearest: a less crowded
+scene), the map and each map attribute, the BEV — the mean displacement (m) of the predicted
 trajectories when that group is removed or replaced by its counterfactual
 (:mod:`causaltraj.data.batch_interventions`), for the most likely mode and over all modes, and how
 the error of the most likely mode responds (``ade_change``, m: its ADE under the intervention minus
@@ -28,10 +29,14 @@ def _weight(key: str, scored: int, size: int) -> int:
     return scored if key.startswith("ade_") else size
 
 
-def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, dict[str, float]]:
+def sensitivity_of(
+    task, datamodule, num_batches: int, seed: int, nearest: Sequence[int] = ()
+) -> dict[str, dict[str, float]]:
     """Sample-weighted mean of :func:`~causaltraj.plugins.sensitivity.input_sensitivity` over the
-    first ``num_batches`` test batches (its ADE entries weighted by the samples they score)."""
-    from causaltraj.data.batch_interventions import default_interventions
+    first ``num_batches`` test batches (its ADE entries weighted by the samples they score); each
+    ``k`` of ``nearest`` adds the group ``neighbours beyond the nearest k``
+    (:func:`~causaltraj.data.batch_interventions.keep_nearest_neighbours`)."""
+    from causaltraj.data.batch_interventions import default_interventions, keep_nearest_neighbours
     from causaltraj.plugins.sensitivity import input_sensitivity
 
     datamodule.setup("test")
@@ -41,6 +46,8 @@ def sensitivity_of(task, datamodule, num_batches: int, seed: int) -> dict[str, d
         if i >= num_batches:
             break
         groups = default_interventions(batch, getattr(datamodule, "map_features", None))
+        for k in nearest:
+            groups[f"neighbours beyond the nearest {k}"] = lambda b, k=k: keep_nearest_neighbours(b, k)
         result = input_sensitivity(task.model, batch, groups, seed=seed + i)
         scored = 0 if batch.future_mask is None else int(batch.future_mask.any(-1).sum())
         for name, values in result.items():
@@ -60,6 +67,14 @@ def main(argv: Sequence[str]) -> int:
     p = checkpoint_tool_parser("causaltraj eval sensitivity", __doc__)
     p.add_argument("--num-batches", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--nearest",
+        type=int,
+        nargs="*",
+        default=[],
+        metavar="K",
+        help="also remove each window's neighbours beyond its K nearest (a less crowded scene), per K",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/sensitivity"))
     p.add_argument("overrides", nargs="*", help="CLI overrides applied to every config, e.g. --data.num_test=256")
     args, extra = p.parse_known_args(list(argv))
@@ -74,7 +89,7 @@ def main(argv: Sequence[str]) -> int:
     for name, config, ckpt in models:
         exp = build(config, [*args.overrides, *extra], seed=args.seed)
         load_task_weights(exp.task, ckpt)
-        results[name] = sensitivity_of(exp.task, exp.datamodule, args.num_batches, args.seed)
+        results[name] = sensitivity_of(exp.task, exp.datamodule, args.num_batches, args.seed, args.nearest)
     groups = list(dict.fromkeys(g for r in results.values() for g in r))
     head = ["input group", *[f"{n}: {c}" for n in names for c in COLUMNS]]
 

@@ -109,6 +109,9 @@ def test_eval_sensitivity_command_writes_tables(tmp_path, use_map):
                 "no_map",
                 "--num-batches",
                 "2",
+                "--nearest",
+                "0",
+                "1000",
                 "--out",
                 str(out),
                 *overrides,
@@ -118,6 +121,10 @@ def test_eval_sensitivity_command_writes_tables(tmp_path, use_map):
     )
     rows = list(csv.DictReader(open(out / "sensitivity.csv")))
     by = {r["group"]: r for r in rows}
+    # keeping none of the neighbours is removing them all; keeping the nearest 1000 changes nothing
+    for c in ("best_mode", "all_modes", "ade_change"):
+        assert by["neighbours beyond the nearest 0"][c] == by["neighbours"][c]
+        assert float(by["neighbours beyond the nearest 1000"][c]) == 0.0
     assert float(by["map"]["best_mode"]) == 0.0 and float(by["history"]["all_modes"]) > 0
     assert float(by["map"]["ade_change"]) == 0.0 and float(by["history"]["ade_factual"]) > 0
     assert "| input group |" in (out / "sensitivity.md").read_text()
@@ -144,3 +151,28 @@ def test_error_response_matches_an_independent_computation(synthetic_batch):
 def test_no_future_means_no_error_response(synthetic_batch):
     s = _sens(ConstantVelocity(future_steps=12), synthetic_batch.replace(future=None, future_mask=None))
     assert "ade_change" not in s["history"] and s["history"]["best_mode"] > 0.5
+
+
+def test_keep_nearest_neighbours_keeps_what_the_readers_keep(synthetic_batch):
+    """Against the readers' own rule (nearest_rows), window by window, with neighbours of unequal
+    history length (the last observed step decides)."""
+    from causaltraj.data.batch_interventions import keep_nearest_neighbours
+    from causaltraj.data.neighbours import nearest_rows
+
+    b = synthetic_batch
+    hist_mask = b.neighbour_history_mask.clone()
+    hist_mask[:, ::2, -3:] = False  # every other neighbour last seen three steps earlier
+    b = b.replace(neighbour_history_mask=hist_mask & b.neighbour_mask.unsqueeze(-1))
+    for k in (0, 1, 3):
+        kept = keep_nearest_neighbours(b, k)
+        for i in range(b.batch_size):
+            real = b.neighbour_mask[i].nonzero().squeeze(-1)
+            xy = torch.cat([torch.zeros(1, b.neighbour_history.shape[2], 2), b.neighbour_history[i, real, :, :2]])
+            mask = torch.cat([torch.ones(1, hist_mask.shape[-1], dtype=torch.bool), b.neighbour_history_mask[i, real]])
+            expected = set(real[nearest_rows(xy, mask, k) - 1].tolist()) if k < len(real) else set(real.tolist())
+            assert set(kept.neighbour_mask[i].nonzero().squeeze(-1).tolist()) == expected, (i, k)
+        assert not kept.neighbour_history[~kept.neighbour_mask].any()
+        assert (kept.neighbour_type[~kept.neighbour_mask] == -1).all()
+    assert torch.equal(keep_nearest_neighbours(b, 10**6).neighbour_mask, b.neighbour_mask)
+    with pytest.raises(ValueError, match="k must be ≥ 0"):
+        keep_nearest_neighbours(b, -1)
