@@ -22,21 +22,27 @@ def zero_history(batch: SceneBatch) -> SceneBatch:
     return batch.replace(target_history=torch.zeros_like(batch.target_history))
 
 
-def remove_neighbours(batch: SceneBatch, agent_type: int | None = None) -> SceneBatch:
-    """Every neighbour (or those of ``agent_type``) removed: masked out, history zeroed, type −1."""
-    drop = batch.neighbour_mask if agent_type is None else batch.neighbour_mask & (batch.neighbour_type == agent_type)
-    keep = ~drop
+def keep_neighbours(batch: SceneBatch, keep: torch.Tensor) -> SceneBatch:
+    """Only the neighbour slots where ``keep`` (``B × N_a`` bool) is true kept; the others removed:
+    masked out, history zeroed, type −1."""
+    keep = keep & batch.neighbour_mask
     return batch.replace(
-        neighbour_mask=batch.neighbour_mask & keep,
+        neighbour_mask=keep,
         neighbour_history_mask=batch.neighbour_history_mask & keep.unsqueeze(-1),
         neighbour_history=batch.neighbour_history * keep[..., None, None],
         neighbour_type=torch.where(keep, batch.neighbour_type, torch.full_like(batch.neighbour_type, -1)),
     )
 
 
+def remove_neighbours(batch: SceneBatch, agent_type: int | None = None) -> SceneBatch:
+    """Every neighbour (or those of ``agent_type``) removed (:func:`keep_neighbours`)."""
+    drop = batch.neighbour_mask if agent_type is None else batch.neighbour_mask & (batch.neighbour_type == agent_type)
+    return keep_neighbours(batch, ~drop)
+
+
 def keep_nearest_neighbours(batch: SceneBatch, k: int) -> SceneBatch:
     """Each window's neighbours beyond its ``k`` nearest removed (as :func:`remove_neighbours` removes
-    them): a less crowded copy of the scene. Nearness is the readers' rule
+    them, :func:`keep_neighbours`): a less crowded copy of the scene. Nearness is the readers' rule
     (:func:`causaltraj.data.neighbours.nearest_rows`): distance from the target's last observed
     position (the target frame's origin) at the neighbour's own last observed step."""
     if k < 0:
@@ -46,13 +52,7 @@ def keep_nearest_neighbours(batch: SceneBatch, k: int) -> SceneBatch:
     xy = batch.neighbour_history[..., :2].gather(2, last[..., None, None].expand(-1, -1, 1, 2)).squeeze(2)
     dist = torch.where(batch.neighbour_mask, xy.norm(dim=-1), torch.full_like(xy[..., 0], float("inf")))
     rank = dist.argsort(dim=-1, stable=True).argsort(dim=-1)  # B × N_a: 0 = nearest
-    keep = batch.neighbour_mask & (rank < k)
-    return batch.replace(
-        neighbour_mask=keep,
-        neighbour_history_mask=batch.neighbour_history_mask & keep.unsqueeze(-1),
-        neighbour_history=batch.neighbour_history * keep[..., None, None],
-        neighbour_type=torch.where(keep, batch.neighbour_type, torch.full_like(batch.neighbour_type, -1)),
-    )
+    return keep_neighbours(batch, rank < k)
 
 
 def remove_map(batch: SceneBatch) -> SceneBatch:

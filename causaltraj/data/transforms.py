@@ -37,6 +37,7 @@ from causaltraj.data.batch import (
     SceneBatch,
     agent_features_from_positions,
 )
+from causaltraj.data.batch_interventions import keep_neighbours
 from causaltraj.data.random_source import RandomSource, normal, uniform
 
 #: vector-valued feature pairs (first, second component) recognised by name
@@ -405,3 +406,26 @@ class DropFrames(BatchTransform):
         drop = candidate & (rank < k)
         kept = mask & ~drop
         return _split_streams(batch, feats * kept.unsqueeze(-1).to(feats.dtype), kept)
+
+
+class RandomNeighbourDropout(BatchTransform):
+    """Remove each neighbour of each scene independently with probability ``p`` (masked out, history
+    zeroed, type −1: :func:`causaltraj.data.batch_interventions.keep_neighbours`). A training
+    augmentation against a model that leans on a scene's particular neighbours: it sees each scene
+    with fewer of them, as it may at test time in a sparser or differently tracked crowd.
+
+    Args:
+        p: probability of removing a neighbour, in [0, 1].
+    """
+
+    def __init__(self, p: float = 0.3) -> None:
+        super().__init__()
+        if not 0 <= p <= 1:
+            raise ValueError(f"RandomNeighbourDropout: p must be in [0, 1], got {p}")
+        self.p = float(p)
+
+    def __call__(self, batch: SceneBatch, source: RandomSource = None) -> SceneBatch:
+        if self.p == 0:
+            return batch
+        draws = uniform(batch.neighbour_mask.shape, source, batch.neighbour_mask.device)  # B × N_a
+        return keep_neighbours(batch, draws >= self.p)

@@ -227,3 +227,32 @@ def test_each_ddp_process_draws_its_own_augmentation_stream(batch):
     resumed1 = module(1)
     resumed1.load_state_dict(state)
     assert resumed1.state_dict() == {}  # not copied: the stream starts from rank 1's seed on first use
+
+
+def test_neighbour_dropout_removes_about_p_of_the_neighbours_and_nothing_else(batch):
+    from causaltraj.data.random_source import SampleKeyedRandom
+    from causaltraj.data.transforms import RandomNeighbourDropout
+
+    real = int(batch.neighbour_mask.sum())
+    assert real > 50  # enough neighbours for the share to mean something
+    out = RandomNeighbourDropout(0.5)(batch, torch.Generator().manual_seed(0))
+    kept = out.neighbour_mask
+    assert not (kept & ~batch.neighbour_mask).any()  # never adds a neighbour
+    share = 1 - int(kept.sum()) / real
+    assert abs(share - 0.5) < 4 * math.sqrt(0.25 / real)  # binomial, 4 standard deviations
+    assert torch.equal(out.neighbour_history[kept], batch.neighbour_history[kept])
+    assert not out.neighbour_history[~kept].any() and not out.neighbour_history_mask[~kept].any()
+    assert (out.neighbour_type[~kept] == -1).all()
+    for name in ("target_history", "future", "map_polylines", "bev"):
+        assert torch.equal(getattr(out, name), getattr(batch, name)), name
+    assert RandomNeighbourDropout(0.0)(batch) is batch
+    assert not RandomNeighbourDropout(1.0)(batch, torch.Generator().manual_seed(0)).neighbour_mask.any()
+
+    # in evaluation keyed by sample id and seed: reproducible, and another seed drops others
+    def keyed(seed: int) -> torch.Tensor:
+        source = SampleKeyedRandom.from_ids(batch.sample_ids, seed)
+        return RandomNeighbourDropout(0.5)(batch, source).neighbour_mask
+
+    assert torch.equal(keyed(3), keyed(3)) and not torch.equal(keyed(3), keyed(4))
+    with pytest.raises(ValueError, match="p must be in"):
+        RandomNeighbourDropout(1.5)
