@@ -481,7 +481,11 @@ class CausalWrapper(nn.Module):
             lines = [f"{', '.join(groups)}: {reason}" for reason, groups in by_reason.items()]
             warnings.warn(
                 f"CausalWrapper around {type(self.host).__name__}: the wrapped model no longer responds to "
-                "input groups its host uses (mean displacement when the group is removed): " + " ".join(lines),
+                "input groups its host uses (mean displacement when the group is removed): "
+                + " ".join(lines)
+                + " (Measured on the weights as they are now: at the start of a fit, the untrained structure. "
+                "Training can route a group through what the combination does not cancel; "
+                "`causaltraj eval sensitivity` measures a trained checkpoint.)",
                 VanishedInputWarning,
                 stacklevel=2,
             )

@@ -82,8 +82,10 @@ def test_readme_example_trains_calibrates_and_still_depends_on_its_map():
 def test_context_subtraction_cancels_the_readme_models_map_and_the_guard_says_so(synthetic_batch):
     torch.manual_seed(0)
     model = CausalWrapper(TinyPredictor(), combine="context")
-    with pytest.warns(VanishedInputWarning, match=r"'map' \(host .* m, wrapped .* m\).*combine='context'"):
+    with pytest.warns(VanishedInputWarning, match=r"'map' \(host .* m, wrapped .* m\).*combine='context'") as caught:
         report = model.check_sensitivity(synthetic_batch, MAP_FEATURES)
+    # it says what it measured: these weights, not what training will make of them
+    assert "Measured on the weights as they are now" in str(caught[0].message)
     assert report["map"]["vanished"] and report["map"]["wrapped"] < 1e-4 < report["map"]["host"]
     assert not report["history"]["vanished"]  # the target token is what survives
     assert report["neighbours"]["host"] == 0 and not report["neighbours"]["vanished"]  # never used: no warning
