@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 import torch
 
 from causaltraj.data.batch import AgentType, SceneBatch
+from causaltraj.data.neighbours import distance_at_last_step
 
 BatchIntervention = Callable[[SceneBatch], SceneBatch]
 
@@ -43,14 +44,12 @@ def remove_neighbours(batch: SceneBatch, agent_type: int | None = None) -> Scene
 def keep_nearest_neighbours(batch: SceneBatch, k: int) -> SceneBatch:
     """Each window's neighbours beyond its ``k`` nearest removed (as :func:`remove_neighbours` removes
     them, :func:`keep_neighbours`): a less crowded copy of the scene. Nearness is the readers' rule
-    (:func:`causaltraj.data.neighbours.nearest_rows`): distance from the target's last observed
-    position (the target frame's origin) at the neighbour's own last observed step."""
+    (:func:`causaltraj.data.neighbours.distance_at_last_step`): distance from the target's last
+    observed position (the target frame's origin) at the neighbour's own last observed step."""
     if k < 0:
         raise ValueError(f"keep_nearest_neighbours: k must be ≥ 0, got {k}")
-    steps = torch.arange(batch.neighbour_history_mask.shape[-1], device=batch.neighbour_history.device)
-    last = (batch.neighbour_history_mask.long() * (steps + 1)).argmax(-1)  # B × N_a: last valid step
-    xy = batch.neighbour_history[..., :2].gather(2, last[..., None, None].expand(-1, -1, 1, 2)).squeeze(2)
-    dist = torch.where(batch.neighbour_mask, xy.norm(dim=-1), torch.full_like(xy[..., 0], float("inf")))
+    near = distance_at_last_step(batch.neighbour_history[..., :2], batch.neighbour_history_mask)  # B × N_a
+    dist = torch.where(batch.neighbour_mask, near, torch.full_like(near, float("inf")))
     rank = dist.argsort(dim=-1, stable=True).argsort(dim=-1)  # B × N_a: 0 = nearest
     return keep_neighbours(batch, rank < k)
 
