@@ -14,7 +14,7 @@ from collections.abc import Iterable, Iterator, Sequence
 import lightning.pytorch as pl
 import torch
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
-from lightning.pytorch.utilities import rank_zero_warn
+from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 from torch import Tensor, nn
 from torch.utils.data import DataLoader
 from torchmetrics import Metric, MetricCollection
@@ -69,7 +69,10 @@ class TrajectoryTask(pl.LightningModule):
     sensitivity_guard: on the first training batch of every fit, a model with a
         ``check_sensitivity(batch, map_features)`` method (:class:`causaltraj.CausalWrapper`)
         measures its response to each input group against its host's and warns about groups
-        that vanished (one batch, no gradient, the random state untouched). ``False`` skips it.
+        that vanished (one batch, no gradient, the random state untouched); at the end of the
+        fit it measures the trained weights again on the same batch
+        (``trained_sensitivity_report``), warns about the groups that are still gone and says
+        which of the warned ones training brought back. ``False`` skips both.
     tde_calibration: for a ``CausalWrapper`` with ``combine="tde"`` and a counterfactual, choose α
         (and the reference Ȳ_c) on the validation data at the start of every validation epoch
         (:meth:`causaltraj.CausalWrapper.calibrate_tde`, α ∈ ``tde_alphas``, minADE over all modes;
@@ -129,8 +132,11 @@ class TrajectoryTask(pl.LightningModule):
         #: validation minADE of every α candidate at the last calibration, ``{α: m}``
         self.tde_scores: dict[float, float] | None = None
         self._guard_pending = False
-        #: the guard's last report, ``{group: {"host": m, "wrapped": m, "vanished": bool}}``
+        #: the guard's report at a fit's start, ``{group: {"host": m, "wrapped": m, "vanished": bool}}``
         self.sensitivity_report: dict | None = None
+        #: the same measurement of the weights at the fit's end (the last epoch's, not the best)
+        self.trained_sensitivity_report: dict | None = None
+        self._guard_batch: SceneBatch | None = None
         # wall seconds of fitting before this process (restored from a resumed checkpoint) and the
         # clock of this process's fit: see fit_seconds
         self._fit_seconds_before, self._fit_clock = 0.0, None
@@ -151,6 +157,41 @@ class TrajectoryTask(pl.LightningModule):
 
     def on_fit_end(self) -> None:
         self._fit_seconds_before, self._fit_clock = self.fit_seconds, None
+        if self._guard_batch is not None:
+            self._measure_trained_sensitivity()
+
+    def _measure_trained_sensitivity(self) -> None:
+        # the start's check is structural (untrained weights); this one measures what training made
+        # of the same groups, on the same batch, so the two reports are comparable row for row
+        batch, self._guard_batch = self._guard_batch, None
+        datamodule = getattr(self.trainer, "datamodule", None)
+        map_features = getattr(datamodule, "map_features", None)
+        with torch.random.fork_rng(devices=[batch.target_history.device] if batch.target_history.is_cuda else []):
+            self.trained_sensitivity_report = self.model.check_sensitivity(batch, map_features, warn=False)
+        start = self.sensitivity_report or {}
+        gone = [name for name, r in self.trained_sensitivity_report.items() if r["vanished"]]
+        back = [name for name, r in start.items() if r["vanished"] and name not in gone]
+
+        def describe(names: list[str]) -> str:
+            report = self.trained_sensitivity_report
+            return ", ".join(
+                f"{name!r} (host {report[name]['host']:.3g} m, wrapped {report[name]['wrapped']:.3g} m)"
+                for name in names
+            )
+
+        if gone:
+            from causaltraj.plugins import VanishedInputWarning
+
+            rank_zero_warn(
+                f"after training, {type(self.model).__name__} still does not respond to input groups its host "
+                f"uses (mean displacement when the group is removed, the fit's last weights): {describe(gone)}",
+                category=VanishedInputWarning,
+            )
+        if back:
+            rank_zero_info(
+                "the input groups the guard warned about at the fit's start respond after training "
+                f"(the fit's last weights, the same batch): {describe(back)}"
+            )
 
     def on_fit_start(self) -> None:
         if self.mode_score_refit_epochs:
@@ -177,6 +218,7 @@ class TrajectoryTask(pl.LightningModule):
         map_features = getattr(datamodule, "map_features", None)
         with torch.random.fork_rng(devices=[batch.target_history.device] if batch.target_history.is_cuda else []):
             self.sensitivity_report = self.model.check_sensitivity(batch, map_features)
+        self._guard_batch = batch
 
     def _load_weights(self, path: str) -> None:
         from causaltraj.io import load_task_weights

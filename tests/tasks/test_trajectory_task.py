@@ -115,6 +115,23 @@ def test_the_guard_warns_at_fit_start_when_the_wrapper_cancels_an_input():
     assert _guarded_fit(False, "context").sensitivity_report is None
 
 
+def test_the_guard_measures_the_trained_weights_again_at_fit_end():
+    from causaltraj.plugins import VanishedInputWarning
+
+    # context subtraction cancels the map by construction, so training cannot bring it back: the
+    # end-of-fit measurement warns again, on the weights training produced
+    with pytest.warns(VanishedInputWarning, match="after training.*'map'"):
+        cancelled = _guarded_fit(True, "context")
+    assert cancelled.trained_sensitivity_report["map"]["vanished"]
+    # the default-style combination keeps the map; the end report is a second measurement on the same
+    # batch (same groups), of different weights (different numbers)
+    kept = _guarded_fit(True, "output")
+    start, end = kept.sensitivity_report, kept.trained_sensitivity_report
+    assert end is not None and set(end) == set(start) and not end["map"]["vanished"]
+    assert any(end[g]["wrapped"] != start[g]["wrapped"] for g in start)
+    assert _guarded_fit(False, "output").trained_sensitivity_report is None
+
+
 def test_the_guard_changes_nothing_about_training():
     # it measures on the first batch the loader yields, without gradient, and restores the random
     # state (the strata draw numbers): the trained weights are bit-identical with and without it
