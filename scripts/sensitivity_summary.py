@@ -100,7 +100,9 @@ def summary(runs: Runs, pairs: Sequence[tuple[str, str]] = ()) -> str:
 def main(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("root", type=Path, help="folder whose subfolders each hold a sensitivity.csv")
-    add_pairs_argument(parser)
+    add_pairs_argument(
+        parser, help_text="model pairs (config stems) whose differences to report, OTHER − BASE per folder"
+    )
     args = parser.parse_args(list(argv))
     print(summary(read_runs(args.root), args.pairs or ()), end="")
     return 0

@@ -306,10 +306,14 @@ def paired_differences(records: Sequence[RunRecord], pairs: Sequence[tuple[str, 
     )
 
 
-def add_pairs_argument(parser: argparse.ArgumentParser) -> None:
+def add_pairs_argument(
+    parser: argparse.ArgumentParser,
+    help_text: str = "config pairs to compare run by run, besides every X / X_causal pair",
+) -> None:
     """``--pairs BASE:OTHER ...``, as ``causaltraj sweep`` and ``causaltraj zoo`` take it: each is
     read with :func:`parse_pair` while the arguments are parsed, so ``args.pairs`` holds
-    ``(BASE, OTHER)`` tuples and a malformed pair is a usage error before anything runs."""
+    ``(BASE, OTHER)`` tuples and a malformed pair is a usage error before anything runs. ``help_text``
+    says what the pairs add to in the caller's command."""
 
     def pair(spec: str) -> tuple[str, str]:
         try:
@@ -323,7 +327,7 @@ def add_pairs_argument(parser: argparse.ArgumentParser) -> None:
         type=pair,
         default=[],
         metavar="BASE:OTHER",
-        help="config pairs to compare run by run, besides every X / X_causal pair",
+        help=help_text,
     )
 
 
