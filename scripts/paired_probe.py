@@ -14,6 +14,9 @@ runs of ``BASE/<config>/<base axis>/seed<k>`` with ``PROBE/<config>/<probe axis>
     python scripts/paired_probe.py runs/zoo/apolloscape_decay runs/zoo/progressive_stages_apollo \
         --config causaltraj_host --metrics WSADE WSFDE
 
+``--base-config`` pairs the probe with another config's runs (an ablation variant against the
+model without the part it removes, say); the settings line then shows the config change too.
+
 Runs made on different machines differ by as much as a seed does (docs/real_data.md): pair runs
 made on one machine.
 """
@@ -72,8 +75,10 @@ def report(
     metrics: Sequence[str],
     base_axis: str | None = None,
     probe_axis: str | None = None,
+    base_config: str | None = None,
 ) -> str:
-    base, probe = runs_of(base_dir, config, base_axis), runs_of(probe_dir, config, probe_axis)
+    base_config = base_config or config
+    base, probe = runs_of(base_dir, base_config, base_axis), runs_of(probe_dir, config, probe_axis)
     seeds = sorted(set(base) & set(probe))
     if not seeds:
         raise SystemExit(
@@ -84,7 +89,7 @@ def report(
             known = sorted(set(base[seeds[0]].metrics) & set(probe[seeds[0]].metrics))
             raise SystemExit(f"test metric {m!r} is not in every paired run's record (they hold {known})")
     lines = [
-        f"Base: {base_dir}/{config} (seeds {sorted(base)}); probe: {probe_dir}/{config} (seeds {sorted(probe)}); "
+        f"Base: {base_dir}/{base_config} (seeds {sorted(base)}); probe: {probe_dir}/{config} (seeds {sorted(probe)}); "
         f"paired over seeds {seeds}.",
         "",
         "Settings that differ (base vs probe): "
@@ -127,11 +132,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("base", type=Path, help="the sweep folder of the baseline runs")
     parser.add_argument("probe", type=Path, help="the sweep folder of the probe's runs")
     parser.add_argument("--config", required=True, help="the config (file stem) both folders ran")
+    parser.add_argument("--base-config", help="the base folder's config, when it is not --config")
     parser.add_argument("--metrics", nargs="+", required=True, help="test metrics, e.g. WSADE WSFDE")
     parser.add_argument("--base-axis", help="the base folder's axis value (when it holds several)")
     parser.add_argument("--probe-axis", help="the probe folder's axis value (when it holds several)")
     args = parser.parse_args(argv)
-    print(report(args.base, args.probe, args.config, args.metrics, args.base_axis, args.probe_axis))
+    print(report(args.base, args.probe, args.config, args.metrics, args.base_axis, args.probe_axis, args.base_config))
     return 0
 
 

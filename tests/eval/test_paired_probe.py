@@ -14,13 +14,22 @@ def _script():
     return load_script("paired_probe")
 
 
-def _run(folder: Path, axis: str, seed: int, val: float, ade: float, stages: str | None, lr: str = "0.002") -> None:
+def _run(
+    folder: Path,
+    axis: str,
+    seed: int,
+    val: float,
+    ade: float,
+    stages: str | None,
+    lr: str = "0.002",
+    config: str = "native",
+) -> None:
     settings = {"configs": [], "overrides": {"model.optimizer.lr": lr}, "test_overrides": {}}
     if stages is not None:
         settings["overrides"]["model.model.stages"] = stages
     record = RunRecord(
-        "native",
-        "native.yaml",
+        config,
+        f"{config}.yaml",
         seed,
         axis=axis,
         metrics={"ADE": ade},
@@ -29,7 +38,7 @@ def _run(folder: Path, axis: str, seed: int, val: float, ade: float, stages: str
         best_epoch=22,
         settings=settings,
     )
-    path = folder / "native" / (axis or "all") / f"seed{seed}" / "result.json"
+    path = folder / config / (axis or "all") / f"seed{seed}" / "result.json"
     path.parent.mkdir(parents=True)
     record.save(path)
 
@@ -49,6 +58,18 @@ def test_pairs_by_seed_and_names_what_differs(tmp_path):
     # −2.4 % of the base mean 1.05)
     assert "| probe − base | val | 2 | -0.125 | 0.035 |" in text
     assert "| probe − base | ADE | 2 | -0.025 | 0.106 | -2.4 % | 1 / 2 | 1 |" in text
+
+
+def test_pairs_a_probe_with_another_configs_runs(tmp_path):
+    # an ablation variant against the model without the part it removes: base config "host"
+    base, probe = tmp_path / "table", tmp_path / "ablation"
+    for seed, ade in ((0, 1.00), (1, 1.10)):
+        _run(base, "univ", seed, 1.3, ade, None, config="host")
+        _run(base, "univ", seed, 1.3, ade - 0.5, None)  # the probe config's own base runs: not used
+        _run(probe, "C", seed, 1.2, ade + 0.1, "1")
+    text = _script().report(base, probe, "native", ["ADE"], base_axis="univ", base_config="host")
+    assert f"Base: {base}/host (seeds [0, 1]); probe: {probe}/native" in text
+    assert "| probe − base | ADE | 2 | +0.100 | 0.000 |" in text
 
 
 def test_names_every_setting_a_probe_changed(tmp_path):
