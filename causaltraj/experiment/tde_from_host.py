@@ -28,12 +28,27 @@ from causaltraj.experiment.host_weights import PostHoc
 _WRAPPER_STATE = ("model.reference_context", "model.tde_alpha_value", "model.counterfactual.running_history")
 
 
+#: state only a wrapper with causal parts holds (every counterfactual registers its running mean)
+_CAUSAL_PARTS = ("model.counterfactual.", "model.backdoor.")
+
+
 def host_state_for_wrapper(state: dict, what: str) -> dict:
     """A host task's state dict with its model keys moved under the wrapper's ``host``
-    (``model.x`` → ``model.host.x``); the loss's and metrics' keys stay. Raises ``ValueError``
-    when ``state`` already holds a wrapper (``model.host.``): that is not a host's checkpoint."""
+    (``model.x`` → ``model.host.x``); the loss's and metrics' keys stay.
+
+    A wrapper without causal parts (no counterfactual, no backdoor: the native model's variant D,
+    a :class:`causaltraj.CausalWrapper` whose output is its host's) is its host: its ``model.host.*``
+    keys are kept where they are and its inert wrapper state is dropped, so the calibration sets
+    the new wrapper's own. Raises ``ValueError`` when ``state`` holds a wrapper with causal parts:
+    that is not a host's checkpoint."""
     if any(k.startswith("model.host.") for k in state):
-        raise ValueError(f"{what} holds a wrapped model (keys 'model.host.*'), not a host's weights")
+        causal = sorted(k for k in state if k.startswith(_CAUSAL_PARTS))
+        if causal:
+            raise ValueError(
+                f"{what} holds a wrapped model with causal parts (keys 'model.host.*' and {causal[0]!r}), "
+                "not a host's weights"
+            )
+        return {k: v for k, v in state.items() if k not in _WRAPPER_STATE}
     return {("model.host." + k[len("model.") :] if k.startswith("model.") else k): v for k, v in state.items()}
 
 

@@ -92,8 +92,16 @@ def test_tde_from_refuses_what_it_cannot_reuse(tmp_path):
 
 
 def test_a_wrapped_checkpoint_is_not_taken_for_a_host():
-    with pytest.raises(ValueError, match="wrapped model"):
-        host_state_for_wrapper({"model.host.w": torch.zeros(1)}, "x.ckpt")
+    for part in ("model.counterfactual.running_history", "model.backdoor.denoiser.w"):
+        with pytest.raises(ValueError, match="wrapped model with causal parts"):
+            host_state_for_wrapper({"model.host.w": torch.zeros(1), part: torch.zeros(1)}, "x.ckpt")
+    # a wrapper without causal parts (native variant D) is its host: its keys stay, its wrapper state goes
+    d = {
+        "model.host.w": torch.zeros(1),
+        "model.reference_context": torch.zeros(3),
+        "model.tde_alpha_value": torch.ones(()),
+    }
+    assert set(host_state_for_wrapper(d, "d.ckpt")) == {"model.host.w"}
     assert set(host_state_for_wrapper({"model.w": torch.zeros(1), "loss_fn.log_vars": torch.zeros(2)}, "x")) == {
         "model.host.w",
         "loss_fn.log_vars",
@@ -147,3 +155,25 @@ def test_a_sweep_names_every_host_without_weights_before_it_evaluates_any(tmp_pa
     assert "gru/all/seed0/result.json" in err and "gru/all/seed2/result.json" in err and "seed1" not in err
     assert not (out / "gru_causal").exists()  # nothing was evaluated, not even seed 1
     assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru", seeds=("1",)) == 0  # the host with weights
+
+
+def test_native_d_weights_load_into_its_tde_twin_which_at_alpha_zero_is_native_d(synthetic_batch):
+    # native D is a CausalWrapper without causal parts; its plug-in twin (variant C's host, which is
+    # D's, with the zero counterfactual and combine: tde) takes D's checkpoint as a host's
+    from causaltraj.models import CausalTraj
+
+    kw = {"num_modes": 3, "dim": 16, "map_features": None, "bev_channels": None, "output_scale": 1.0}
+    d = CausalTraj(variant="D", **kw).eval()
+    twin = CausalTraj(variant="C", counterfactual="zeros", combine="tde", **kw).eval()
+    for p in d.parameters():  # trained-looking weights, not the twin's initialisation
+        torch.nn.init.normal_(p, std=0.2)
+    task_state = {f"model.{k}": v for k, v in d.state_dict().items()}
+    moved = host_state_for_wrapper(task_state, "d.ckpt")
+    missing, unexpected = twin.load_state_dict({k[len("model.") :]: v for k, v in moved.items()}, strict=False)
+    assert not unexpected
+    assert set(missing) <= {"reference_context", "tde_alpha_value", "counterfactual.running_history"}
+    assert twin.tde_alpha == 0.0
+    with torch.no_grad():
+        a, b = d(synthetic_batch), twin(synthetic_batch)
+    assert torch.equal(a.trajectories, b.trajectories) and torch.equal(a.mode_logits, b.mode_logits)
+    assert torch.equal(a.scales, b.scales)
