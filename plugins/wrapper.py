@@ -48,7 +48,7 @@ and so it is with the default ``combine="tde"`` and ``backdoor=None`` while α =
 In training, the backdoor's loss L_back (on detached map tokens) is attached to the prediction as an
 auxiliary loss that :class:`causaltraj.tasks.TrajectoryLoss` adds to the objective.
 
-:meth:`CausalWrapper.check_sensitivity` (called once at the start of every fit by
+:meth:`CausalWrapper.check_sensitivity` (called at the start and again at the end of every fit by
 :class:`causaltraj.tasks.TrajectoryTask`) compares the wrapped model's response to each input group
 with its host's and warns when a group the host uses has vanished.
 """
@@ -457,7 +457,7 @@ class CausalWrapper(nn.Module):
         A group *vanishes* when the host moves by more than ``min_effect`` m and the wrapped model by
         less than ``vanish_ratio`` of that; a :class:`VanishedInputWarning` names each such group and
         the likely reason. The host here is the wrapper's own host module (same weights), so at the
-        start of a fit this is a check of the structure, not of anything learned. Eval mode, no
+        start of a fresh fit this is a check of the structure, not of anything learned. Eval mode, no
         gradient, the random state is restored (the probe forks it). Returns, per group,
         ``{"host": m, "wrapped": m, "vanished": bool}``.
         """
@@ -483,7 +483,7 @@ class CausalWrapper(nn.Module):
                 f"CausalWrapper around {type(self.host).__name__}: the wrapped model no longer responds to "
                 "input groups its host uses (mean displacement when the group is removed): "
                 + " ".join(lines)
-                + " (Measured on the weights as they are now: at the start of a fit, the untrained structure. "
+                + " (Measured on the weights as they are now: at the start of a fresh fit, the untrained structure. "
                 "Training can route a group through what the combination does not cancel; "
                 "`causaltraj eval sensitivity` measures a trained checkpoint.)",
                 VanishedInputWarning,

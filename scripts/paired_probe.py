@@ -1,7 +1,8 @@
 """A probe's runs against the baseline runs they change, paired by seed, on validation and test.
 
 A probe is a sweep of one config with one change (``--axis KEY=VALUE``) into its own folder; its
-baseline is the same config's runs in another sweep folder (e.g. a zoo table's). This pairs the
+baseline is the same config's runs (or, with ``--base-config``, another config's) in another sweep
+folder (e.g. a zoo table's). This pairs the
 runs of ``BASE/<config>/<base axis>/seed<k>`` with ``PROBE/<config>/<probe axis>/seed<k>`` and prints
 
 * the settings that differ between the two (from the records; the budget and data locations do not
@@ -15,7 +16,8 @@ runs of ``BASE/<config>/<base axis>/seed<k>`` with ``PROBE/<config>/<probe axis>
         --config causaltraj_host --metrics WSADE WSFDE
 
 ``--base-config`` pairs the probe with another config's runs (an ablation variant against the
-model without the part it removes, say); the settings line then shows the config change too.
+model without the part it removes, say); the settings line then names the two configs, and the
+differences of their contents where the records hold them.
 
 Runs made on different machines differ by as much as a seed does (docs/real_data.md): pair runs
 made on one machine.
@@ -93,7 +95,10 @@ def report(
         f"paired over seeds {seeds}.",
         "",
         "Settings that differ (base vs probe): "
-        + "; ".join(setting_changes([base[s] for s in seeds], [probe[s] for s in seeds])),
+        + "; ".join(
+            ([f"config: {base_config!r} vs {config!r}"] if base_config != config else [])
+            + setting_changes([base[s] for s in seeds], [probe[s] for s in seeds])
+        ),
         "",
     ]
     head = ["seed", "val (base)", "val (probe)"]
@@ -131,7 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("base", type=Path, help="the sweep folder of the baseline runs")
     parser.add_argument("probe", type=Path, help="the sweep folder of the probe's runs")
-    parser.add_argument("--config", required=True, help="the config (file stem) both folders ran")
+    parser.add_argument("--config", required=True, help="the probe's config (file stem); the base's too by default")
     parser.add_argument("--base-config", help="the base folder's config, when it is not --config")
     parser.add_argument("--metrics", nargs="+", required=True, help="test metrics, e.g. WSADE WSFDE")
     parser.add_argument("--base-axis", help="the base folder's axis value (when it holds several)")

@@ -20,6 +20,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from torch import Tensor
+
 from causaltraj.experiment.factory import Experiment
 from causaltraj.experiment.host_weights import PostHoc
 
@@ -28,11 +30,12 @@ from causaltraj.experiment.host_weights import PostHoc
 _WRAPPER_STATE = ("model.reference_context", "model.tde_alpha_value", "model.counterfactual.running_history")
 
 
-#: state only a wrapper with causal parts holds (every counterfactual registers its running mean)
-_CAUSAL_PARTS = ("model.counterfactual.", "model.backdoor.")
+#: state only a wrapper with causal parts holds (every counterfactual registers its running mean,
+#: whatever its strategy; the learned combination has weights of its own)
+_CAUSAL_PARTS = ("model.counterfactual.", "model.backdoor.", "model.combiner.")
 
 
-def host_state_for_wrapper(state: dict, what: str) -> dict:
+def host_state_for_wrapper(state: dict[str, Tensor], what: str) -> dict[str, Tensor]:
     """A host task's state dict with its model keys moved under the wrapper's ``host``
     (``model.x`` → ``model.host.x``); the loss's and metrics' keys stay.
 

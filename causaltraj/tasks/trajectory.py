@@ -70,9 +70,11 @@ class TrajectoryTask(pl.LightningModule):
         ``check_sensitivity(batch, map_features)`` method (:class:`causaltraj.CausalWrapper`)
         measures its response to each input group against its host's and warns about groups
         that vanished (one batch, no gradient, the random state untouched); at the end of the
-        fit it measures the trained weights again on the same batch
-        (``trained_sensitivity_report``), warns about the groups that are still gone and says
-        which of the warned ones training brought back. ``False`` skips both.
+        fit it measures the trained weights (the last epoch's) again on the same batch, held on the
+        CPU meanwhile (``trained_sensitivity_report``), warns about the groups that are gone then
+        (still, or newly) and says which of the warned ones training brought back. The start's
+        check measures the weights the fit begins from: the untrained structure, unless the fit
+        resumes or starts from ``init_weights``. ``False`` skips both.
     tde_calibration: for a ``CausalWrapper`` with ``combine="tde"`` and a counterfactual, choose α
         (and the reference Ȳ_c) on the validation data at the start of every validation epoch
         (:meth:`causaltraj.CausalWrapper.calibrate_tde`, α ∈ ``tde_alphas``, minADE over all modes;
@@ -133,9 +135,9 @@ class TrajectoryTask(pl.LightningModule):
         self.tde_scores: dict[float, float] | None = None
         self._guard_pending = False
         #: the guard's report at a fit's start, ``{group: {"host": m, "wrapped": m, "vanished": bool}}``
-        self.sensitivity_report: dict | None = None
+        self.sensitivity_report: dict[str, dict[str, float | bool]] | None = None
         #: the same measurement of the weights at the fit's end (the last epoch's, not the best)
-        self.trained_sensitivity_report: dict | None = None
+        self.trained_sensitivity_report: dict[str, dict[str, float | bool]] | None = None
         self._guard_batch: SceneBatch | None = None
         # wall seconds of fitting before this process (restored from a resumed checkpoint) and the
         # clock of this process's fit: see fit_seconds
@@ -157,40 +159,50 @@ class TrajectoryTask(pl.LightningModule):
 
     def on_fit_end(self) -> None:
         self._fit_seconds_before, self._fit_clock = self.fit_seconds, None
+
+    def on_train_end(self) -> None:
+        # here, not in on_fit_end: by then the strategy's teardown has moved the model off its device
         if self._guard_batch is not None:
             self._measure_trained_sensitivity()
 
     def _measure_trained_sensitivity(self) -> None:
-        # the start's check is structural (untrained weights); this one measures what training made
-        # of the same groups, on the same batch, so the two reports are comparable row for row
-        batch, self._guard_batch = self._guard_batch, None
+        # the start's check measured the weights the fit began from; this one measures what training
+        # made of the same groups, on the same batch, so the two reports are comparable row for row
+        batch, self._guard_batch = self._guard_batch.to(self.device), None
         datamodule = getattr(self.trainer, "datamodule", None)
         map_features = getattr(datamodule, "map_features", None)
-        with torch.random.fork_rng(devices=[batch.target_history.device] if batch.target_history.is_cuda else []):
-            self.trained_sensitivity_report = self.model.check_sensitivity(batch, map_features, warn=False)
+        with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+            report = self.trained_sensitivity_report = self.model.check_sensitivity(batch, map_features, warn=False)
         start = self.sensitivity_report or {}
-        gone = [name for name, r in self.trained_sensitivity_report.items() if r["vanished"]]
-        back = [name for name, r in start.items() if r["vanished"] and name not in gone]
+        gone = [name for name, r in report.items() if r["vanished"]]
+        still = [name for name in gone if start.get(name, {}).get("vanished")]
+        newly = [name for name in gone if name not in still]
+        # brought back: warned about at the start, and the trained wrapped model moves by more than
+        # the guard's 1 mm (a group the trained host stopped using as well is not "back")
+        back = [name for name, r in start.items() if r["vanished"] and report[name]["wrapped"] > 1e-3]
 
         def describe(names: list[str]) -> str:
-            report = self.trained_sensitivity_report
             return ", ".join(
                 f"{name!r} (host {report[name]['host']:.3g} m, wrapped {report[name]['wrapped']:.3g} m)"
                 for name in names
             )
 
+        measured = "(mean displacement when the group is removed; the fit's last weights, the fit's first batch)"
         if gone:
             from causaltraj.plugins import VanishedInputWarning
 
+            parts = [f"still does not respond to {describe(still)}"] if still else []
+            parts += [f"no longer responds to {describe(newly)}"] if newly else []
             rank_zero_warn(
-                f"after training, {type(self.model).__name__} still does not respond to input groups its host "
-                f"uses (mean displacement when the group is removed, the fit's last weights): {describe(gone)}",
+                f"after training, {type(self.model).__name__} "
+                + "; it ".join(parts)
+                + f", input groups its host uses {measured}",
                 category=VanishedInputWarning,
             )
         if back:
             rank_zero_info(
-                "the input groups the guard warned about at the fit's start respond after training "
-                f"(the fit's last weights, the same batch): {describe(back)}"
+                f"the input groups the guard warned about at the fit's start respond after training {measured}: "
+                + describe(back)
             )
 
     def on_fit_start(self) -> None:
@@ -207,6 +219,8 @@ class TrajectoryTask(pl.LightningModule):
         if self.init_weights is not None and self.trainer.ckpt_path is None:
             self._load_weights(self.init_weights)
         self._guard_pending = self.sensitivity_guard and hasattr(self.model, "check_sensitivity")
+        # a fit that raised never reached on_train_end: nothing of it carries over to this one
+        self._guard_batch = self.sensitivity_report = self.trained_sensitivity_report = None
 
     def on_train_batch_start(self, batch: SceneBatch, batch_idx: int) -> None:
         # the guard runs on the batch the loader yields anyway: drawing one of its own would advance
@@ -218,7 +232,7 @@ class TrajectoryTask(pl.LightningModule):
         map_features = getattr(datamodule, "map_features", None)
         with torch.random.fork_rng(devices=[batch.target_history.device] if batch.target_history.is_cuda else []):
             self.sensitivity_report = self.model.check_sensitivity(batch, map_features)
-        self._guard_batch = batch
+        self._guard_batch = batch.to("cpu")  # held until the fit's end: off the accelerator meanwhile
 
     def _load_weights(self, path: str) -> None:
         from causaltraj.io import load_task_weights

@@ -1,7 +1,9 @@
 # The native host of causaltraj_host.yaml (variant D) with the plug-in's defaults for data without a
 # map (no backdoor: it stratifies map tokens): the zero counterfactual on the target token,
-# combined as the total direct effect — trained as native D, Y = Y_f − α·(Y_c − Ȳ_c) at inference with
-# α chosen on validation at every validation epoch (α = 0 is native D exactly). It is the plug-in's
+# combined as the total direct effect, Y = Y_f − α·(Y_c − Ȳ_c) at inference with α chosen on
+# validation at every validation epoch (α = 0 is native D exactly). Its gradient steps are native D's;
+# the schedule, early stopping and checkpoint follow the calibrated validation score, so a fit is D's
+# exactly while every calibration picks α = 0. It is the plug-in's
 # default around the native host; native E (causaltraj.yaml) is the paper's own causal parts instead.
 # See docs/causal_plugin.md, "Verdict".
 #   causaltraj fit  --config configs/apolloscape/causaltraj_host_causal.yaml            # resume a killed run: add --ckpt_path last

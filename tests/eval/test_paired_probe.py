@@ -69,6 +69,7 @@ def test_pairs_a_probe_with_another_configs_runs(tmp_path):
         _run(probe, "C", seed, 1.2, ade + 0.1, "1")
     text = _script().report(base, probe, "native", ["ADE"], base_axis="univ", base_config="host")
     assert f"Base: {base}/host (seeds [0, 1]); probe: {probe}/native" in text
+    assert "Settings that differ (base vs probe): config: 'host' vs 'native'; " in text
     assert "| probe − base | ADE | 2 | +0.100 | 0.000 |" in text
 
 

@@ -157,6 +157,30 @@ def test_a_sweep_names_every_host_without_weights_before_it_evaluates_any(tmp_pa
     assert _sweep(out, "gru_causal.yaml", "--tde-from", "gru", seeds=("1",)) == 0  # the host with weights
 
 
+def test_every_causal_part_leaves_state_that_marks_a_wrapped_checkpoint():
+    # host_state_for_wrapper tells a causal wrapper from a bare one by these keys: each
+    # counterfactual strategy, the backdoor and the learned combination must leave some
+    from causaltraj import CausalWrapper
+    from causaltraj.models.causaltraj_host import CausalTrajHost
+    from causaltraj.plugins import DiffusionBackdoor
+    from causaltraj.plugins.counterfactual import COUNTERFACTUALS
+
+    def keys(**kw) -> set[str]:
+        host = CausalTrajHost(num_modes=2, dim=16, bev_channels=None)
+        return {f"model.{k}" for k in CausalWrapper(host, **kw).state_dict()}
+
+    for strategy in COUNTERFACTUALS:
+        with pytest.raises(ValueError, match="causal parts"):
+            host_state_for_wrapper(dict.fromkeys(keys(counterfactual=strategy), torch.zeros(1)), strategy)
+    for kw in ({"backdoor": DiffusionBackdoor(16, sample_steps=2), "counterfactual": None}, {"combine": "learned"}):
+        with pytest.raises(ValueError, match="causal parts"):
+            host_state_for_wrapper(dict.fromkeys(keys(**kw), torch.zeros(1)), str(kw))
+    bare = keys(counterfactual=None)
+    assert set(host_state_for_wrapper(dict.fromkeys(bare, torch.zeros(1)), "bare")) == {
+        k for k in bare if k.startswith("model.host.")
+    }
+
+
 def test_native_d_weights_load_into_its_tde_twin_which_at_alpha_zero_is_native_d(synthetic_batch):
     # native D is a CausalWrapper without causal parts; its plug-in twin (variant C's host, which is
     # D's, with the zero counterfactual and combine: tde) takes D's checkpoint as a host's

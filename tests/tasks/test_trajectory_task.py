@@ -132,6 +132,60 @@ def test_the_guard_measures_the_trained_weights_again_at_fit_end():
     assert _guarded_fit(False, "output").trained_sensitivity_report is None
 
 
+def _spied_fit(monkeypatch, reports=None):
+    # the guard's calls, with a copy of each batch; ``reports`` replaces the measurements (start, end)
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "plugins"))
+    from test_own_predictor import TinyPredictor
+
+    from causaltraj import CausalWrapper
+
+    pl.seed_everything(0, verbose=False)
+    model = CausalWrapper(TinyPredictor(), combine="output")
+    calls = []
+    real = model.check_sensitivity
+
+    def spy(batch, map_features=None, **kw):
+        calls.append(batch.target_history.clone())
+        return reports[len(calls) - 1] if reports else real(batch, map_features, **kw)
+
+    monkeypatch.setattr(model, "check_sensitivity", spy)
+    task = TrajectoryTask(model, optimizer=lambda p: torch.optim.Adam(p, lr=3e-3))
+    trainer(max_steps=3, limit_val_batches=0).fit(task, datamodule=small_dm())
+    return task, calls
+
+
+def test_the_guard_measures_the_start_batch_again_and_lets_go_of_it(monkeypatch):
+    task, calls = _spied_fit(monkeypatch)
+    assert len(calls) == 2 and torch.equal(calls[0], calls[1])  # the same batch, start and end
+    assert task._guard_batch is None
+    # a second fit starts from nothing of the first: its own batch, its own two reports
+    trainer(max_steps=6, limit_val_batches=0).fit(task, datamodule=small_dm())
+    assert task.trained_sensitivity_report is not None and task._guard_batch is None
+
+
+def test_the_guard_says_which_groups_training_brought_back_and_which_it_lost(monkeypatch, caplog):
+    import logging
+
+    from causaltraj.plugins import VanishedInputWarning
+
+    def row(host: float, wrapped: float, vanished: bool) -> dict:
+        return {"host": host, "wrapped": wrapped, "vanished": vanished}
+
+    start = {"map": row(1.0, 0.0, True), "history": row(1.0, 1.0, False), "neighbours": row(1.0, 0.0, True)}
+    # map comes back; history is newly lost; the trained host stopped using the neighbours, and so
+    # did the wrapped model: not "back"
+    end = {"map": row(1.0, 0.5, False), "history": row(1.0, 0.0, True), "neighbours": row(0.0, 0.0, False)}
+    with caplog.at_level(logging.INFO), pytest.warns(VanishedInputWarning) as warned:
+        _spied_fit(monkeypatch, reports=[start, end])
+    after = [str(w.message) for w in warned if "after training" in str(w.message)]
+    assert len(after) == 1 and "no longer responds to 'history'" in after[0] and "still" not in after[0]
+    info = [r.getMessage() for r in caplog.records if "respond after training" in r.getMessage()]
+    assert len(info) == 1 and "'map'" in info[0] and "'neighbours'" not in info[0]
+
+
 def test_the_guard_changes_nothing_about_training():
     # it measures on the first batch the loader yields, without gradient, and restores the random
     # state (the strata draw numbers): the trained weights are bit-identical with and without it
