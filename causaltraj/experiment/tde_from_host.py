@@ -18,12 +18,13 @@ so the pair of records measures what TDE changes on the same weights and nothing
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
-
-from torch import Tensor
+from typing import TYPE_CHECKING, Any
 
 from causaltraj.experiment.factory import Experiment
 from causaltraj.experiment.host_weights import PostHoc
+
+if TYPE_CHECKING:  # `causaltraj sweep --help` must not import torch
+    from torch import Tensor
 
 #: wrapper state a host checkpoint cannot hold: set by the calibration, or (the counterfactual's
 #: running mean) unused by every counterfactual but ``mean_history``
